@@ -1,0 +1,307 @@
+"""Read and validate a JSON scene (SCUS settings plus the thesis's extensions).
+
+The one place that turns scene units into checked dataclasses. See README.md for
+the format; every error names the file, the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from phantoms.errors import SceneError, SceneWarning
+from phantoms.phantom import Background, GeomObject, Phantom
+from phantoms.reader import Section
+from phantoms.scene import (
+    CONTACTS,
+    ELEMENTS,
+    OUT_MODES,
+    PRESETS,
+    SAMPLERS,
+    SOLVERS,
+    FemSettings,
+    Grid,
+    ImagingSettings,
+    OutFile,
+    Scene,
+)
+from phantoms.zone import AcquisitionZone, zone_intersects_boxes
+
+SAMPLER_HINTS = {
+    "DT": ' ("DT" is not a SCUS sampler: SCUS silently falls back to "regular"; '
+    'for blue noise use "dart")'
+}
+WEIGHTING_TYPES = ("Sphere", "Cube", "Plane", "Phantom", "Dicom")
+GEOM_TYPES = ("Sphere", "Cube", "ThickPlane")
+INSIDE_WEIGHT = 10.0  # SCUS: Sphere/Cube/Plane weigh 10 inside and 1 outside
+
+
+def load_scene(path) -> Scene:
+    """Read a scene file.
+
+    Parameters
+    ----------
+    path : str or Path
+        JSON file.
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    SceneError
+        Unreadable file, invalid JSON (with line and column) or an invalid field.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SceneError(f"cannot read the scene file: {exc.strerror}", source=str(path)) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneError(
+            f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}", source=str(path)
+        ) from None
+    return parse_scene(data, source=str(path))
+
+
+def parse_scene(data: dict, source: str = "<dict>") -> Scene:
+    """Validate a scene given as a JSON-like dictionary.
+
+    Parameters
+    ----------
+    data : dict
+        The decoded JSON document.
+    source : str
+        Name used in messages.
+
+    Returns
+    -------
+    Scene
+    """
+    top = Section(data, "", source)
+    fem = _fem(top.section("FEM", required=False, aliases=("Fem",)))
+    grid_sec = top.section("Grid")
+    grid = _grid(grid_sec)
+    phantom = _weighting(grid_sec.section("WeightingObject", required=False), grid, fem)
+    grid_sec.warn_unknown()
+    zone = _zone(top.section("AcquisitionZone"), grid)
+    force = top.number("Force", unit="N", minimum=0.0)
+    depth = top.number("Indentation", unit="mm", minimum=0.0)
+    if force is not None and depth is not None:
+        raise SceneError(
+            "give either Force (N) or Indentation (mm), not both: the model is driven by one",
+            "Force",
+            source,
+        )
+    if depth is not None and depth >= _block_length_along(grid, zone.depth_direction):
+        raise top.error("Indentation", f"{depth} mm is not smaller than the block along the push")
+    imaging = _imaging(top.section("Imaging", required=False))
+    outfile = _outfile(top.section("OutFile", required=False))
+    top.warn_unknown()
+    return Scene(
+        grid=grid,
+        zone=zone,
+        phantom=phantom,
+        force_n=force,
+        indentation_mm=depth,
+        fem=fem,
+        imaging=imaging,
+        outfile=outfile,
+        source=source,
+    )
+
+
+def _grid(sec: Section) -> Grid:
+    dim = sec.vector("Dimension", positive=True)
+    cell = sec.number("CellDim", required=True, unit="mm", positive=True)
+    for axis, d in zip("xyz", dim, strict=True):
+        n = d / cell
+        if abs(n - round(n)) > 1e-9 * max(1.0, n):
+            lo = d / max(1, np.floor(n))
+            raise sec.error(
+                "CellDim",
+                f"{cell} mm does not divide Dimension.{axis} = {d} mm ({n:.3f} cells); "
+                f"choose a CellDim that divides every dimension (e.g. {lo:.4g} mm)",
+            )
+    spc = sec.number("SamplesPerCell", required=True, integer=True, minimum=1)
+    sampler = sec.choice("Sampler", SAMPLERS, "dart", hints=SAMPLER_HINTS)
+    seed = sec.number("FixedSeed", 19011998, integer=True, minimum=-1)
+    if seed == -1:  # SCUS: time based; we fix it here so the summary can report it
+        seed = int(time.time_ns() % (2**31))
+    use_rot = sec.boolean("UseRot", True)
+    return Grid(dim, cell, spc, sampler, seed, use_rot)
+
+
+def _material(sec: Section, default: Background, fem: FemSettings):
+    e = sec.number("E", default.youngs_modulus_kpa, unit="kPa")
+    nu = sec.number("nu", default.poisson_ratio, aliases=("Nu",))
+    if e <= 0:
+        raise sec.error("E", f"Young's modulus must be > 0 kPa, got {e}")
+    if not -1.0 < nu <= 0.5:
+        raise sec.error("nu", f"Poisson ratio must lie in (-1, 0.5), got {nu}")
+    if nu == 0.5 and fem.element != "TH":
+        raise sec.error(
+            "nu",
+            'nu = 0.5 (incompressible) needs FEM.Element "TH" (Taylor-Hood u-p); '
+            "P1 and P2 cannot represent it: set it, or use nu <= 0.4999",
+        )
+    return e, nu
+
+
+def _weighting(sec: Section | None, grid: Grid, fem: FemSettings) -> Phantom:
+    dim = grid.dimension_mm
+    if sec is None:
+        return Phantom((), dim, Background())
+    kind = sec.choice(
+        "Type",
+        WEIGHTING_TYPES,
+        required=True,
+        hints={"ThickPlane": ' (ThickPlane is a GeomObj inside "Type": "Phantom")'},
+    )
+    if kind == "Dicom":
+        raise sec.error("Type", '"Dicom" weighting is not supported by sonofem; use "Phantom"')
+    bg_sec = sec.section("Background", required=False)
+    background = Background()
+    if bg_sec is not None:
+        value = bg_sec.number("Value", 1.0, minimum=0.0)
+        e, nu = _material(bg_sec, background, fem)
+        background = Background(value, e, nu)
+        bg_sec.warn_unknown()
+    if kind == "Phantom":
+        objects = _geom_list(sec, background, fem, dim)
+    else:
+        objects = (_scus_object(sec, kind, background, fem, dim),)
+    sec.warn_unknown()
+    kept = []
+    for i, obj in enumerate(objects):
+        if obj.touches_grid(dim):
+            kept.append(obj)
+        else:
+            warnings.warn(
+                f"{sec.source}: {sec.path}.GeomObj[{i}] ({obj.shape}) lies outside the block "
+                "and is ignored",
+                SceneWarning,
+                stacklevel=2,
+            )
+    return Phantom(tuple(kept), dim, background)
+
+
+def _scus_object(sec, kind, background, fem, dim) -> GeomObject:
+    e, nu = _material(sec, background, fem)
+    value = sec.number("Value", INSIDE_WEIGHT, minimum=0.0)
+    if kind == "Plane":
+        height = sec.number("Height", required=True, unit="mm", positive=True)
+        # weight 10 where y < Height: a slab from y = 0 up to y = Height
+        return GeomObject("ThickPlane", (dim[0] / 2, height, dim[2] / 2), height, value, e, nu)
+    pos = sec.vector("Position")
+    size_key = "Radius" if kind == "Sphere" else "Side"
+    size = sec.number(size_key, required=True, unit="mm", positive=True)
+    return GeomObject(kind, pos, size, value, e, nu, name=kind.lower())
+
+
+def _geom_list(sec: Section, background, fem, dim) -> tuple[GeomObject, ...]:
+    items = sec.raw("GeomObj")
+    if not isinstance(items, list) or not items:
+        raise sec.error("GeomObj", "must be a non-empty list of objects [{...}, ...]")
+    out = []
+    for i, item in enumerate(items):
+        obj = Section(item, f"{sec.field('GeomObj')}[{i}]", sec.source)
+        shape = obj.choice(
+            "Type", GEOM_TYPES, required=True, hints={"Plane": ' (the slab is "ThickPlane")'}
+        )
+        pos = obj.vector("Position")
+        size = obj.number("Size", required=True, unit="mm", positive=True)
+        value = obj.number("Value", 1.0, minimum=0.0)
+        e, nu = _material(obj, background, fem)
+        name = obj.string("Name", f"{shape.lower()}{i}")
+        obj.warn_unknown()
+        out.append(GeomObject(shape, pos, size, value, e, nu, name))
+    return tuple(out)
+
+
+def _zone(sec: Section, grid: Grid) -> AcquisitionZone:
+    size = sec.vector("Dimension", ("Width", "Height", "Depth"), positive=True)
+    pos = sec.vector("Position")
+    rot = sec.section("Rotation", required=False)
+    angle, axis = -90.0, (0.0, 0.0, 1.0)
+    if rot is not None:
+        angle = rot.number("Angle", required=True, unit="degrees")
+        axis = rot.vector("Axis", unit="")
+        if np.linalg.norm(axis) < 1e-12:
+            raise rot.error("Axis", "the rotation axis must not be the zero vector")
+        rot.warn_unknown()
+    sec.warn_unknown()
+    zone = AcquisitionZone(size[0], size[1], size[2], pos, angle, axis)
+    if not zone_intersects_boxes(zone, np.zeros(3), np.asarray(grid.dimension_mm))[0]:
+        raise sec.error(
+            None,
+            f"the acquisition zone misses the grid [0, {grid.dimension_mm}] mm entirely: "
+            "check Position and Rotation",
+        )
+    return zone
+
+
+def _block_length_along(grid: Grid, direction) -> float:
+    return float(np.abs(np.asarray(direction)) @ np.asarray(grid.dimension_mm))
+
+
+def _fem(sec: Section | None) -> FemSettings:
+    if sec is None:
+        return FemSettings()
+    preset = sec.choice("Preset", PRESETS, "balanced")
+    element = sec.choice("Element", ELEMENTS, None, hints={"Taylor-Hood": ' (write "TH")'})
+    contact = sec.choice("Contact", CONTACTS, "frictionless")
+    solver = sec.choice("Solver", SOLVERS, None)
+    resolution = sec.number("Resolution", None, positive=True)
+    foot = sec.vector("Footprint", ("Width", "Height"), required=False, positive=True)
+    symmetry = sec.boolean("Symmetry", True)
+    sec.warn_unknown()
+    return FemSettings(preset, element, contact, solver, resolution, foot, symmetry)
+
+
+def _imaging(sec: Section | None) -> ImagingSettings:
+    if sec is None:
+        return ImagingSettings()
+    d = ImagingSettings()
+    f0 = sec.number(
+        "CentreFrequency",
+        d.centre_frequency_mhz,
+        unit="MHz",
+        positive=True,
+        aliases=("CenterFrequency",),
+    )
+    bw = sec.number("Bandwidth", d.bandwidth, positive=True)
+    if bw >= 2:
+        raise sec.error("Bandwidth", f"fractional bandwidth must lie in (0, 2), got {bw}")
+    c = sec.number("SpeedOfSound", d.speed_of_sound_m_s, unit="m/s", positive=True)
+    lat = sec.number("LateralFWHM", None, unit="mm", positive=True)
+    elev = sec.number("ElevationFWHM", None, unit="mm", positive=True)
+    fnl = sec.number("FNumberLateral", d.f_number_lateral, positive=True)
+    fne = sec.number("FNumberElevation", d.f_number_elevation, positive=True)
+    dr = sec.number("DynamicRange", d.dynamic_range_db, unit="dB", positive=True)
+    px = sec.section("Pixels", required=False)
+    nl, na = d.pixels_lateral, d.pixels_axial
+    if px is not None:
+        nl = px.number("Lateral", nl, integer=True, minimum=1)
+        na = px.number("Axial", na, integer=True, minimum=1)
+        px.warn_unknown()
+    att = sec.number("Attenuation", d.attenuation_db_cm_mhz, unit="dB/(cm MHz)", minimum=0.0)
+    tgc = sec.boolean("TGC", d.tgc)
+    sec.warn_unknown()
+    return ImagingSettings(f0, bw, c, lat, elev, fnl, fne, dr, nl, na, att, tgc)
+
+
+def _outfile(sec: Section | None) -> OutFile:
+    if sec is None:
+        return OutFile()
+    mode = sec.choice("Mode", OUT_MODES, "SPACE")
+    name = sec.string("Name", OutFile().name)
+    sec.warn_unknown()
+    return OutFile(mode, name)

@@ -1,0 +1,193 @@
+"""Frozen dataclasses describing one simulation scene.
+
+Units are fixed here, once, for the whole project:
+
+* lengths and positions in **mm**, grid coordinates spanning ``[0, Dimension]``
+  on each axis, ``y`` vertical, the top face at ``y = Dimension.y``;
+* forces in **N**;
+* Young's modulus ``E`` in **kPa** (the solver works in mm, N and
+  N/mm^2 = MPa: ``1 kPa = 1e-3 N/mm^2``; see :func:`kpa_to_n_per_mm2`);
+* frequencies in **MHz**, speed of sound in **m/s**, dynamic range in **dB**.
+
+Nothing in this module parses JSON (see :mod:`phantoms.load`) or imports dolfinx.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from phantoms.phantom import Phantom
+from phantoms.zone import AcquisitionZone
+
+SAMPLERS = ("dart", "uniform", "cascaded", "regular")
+ELEMENTS = ("P1", "P2", "TH")
+PRESETS = ("fast", "balanced", "accurate")
+CONTACTS = ("frictionless", "bonded")
+SOLVERS = ("mumps", "cg-gamg")
+OUT_MODES = ("RAW", "PROJECTED", "SPACE", "NPZ", "HDF5")
+
+
+def kpa_to_n_per_mm2(youngs_modulus_kpa):
+    """Convert kPa (scene unit) to N/mm^2 (solver unit): ``1 kPa = 1e-3 N/mm^2``."""
+    return np.asarray(youngs_modulus_kpa, dtype=float) * 1e-3
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The scatterer cell grid (SCUS ``Grid``).
+
+    Attributes
+    ----------
+    dimension_mm : tuple of 3 float
+        Block size along x, y, z in mm; the block spans ``[0, dimension_mm[i]]``.
+    cell_dim_mm : float
+        Edge of one cubic cell in mm.
+    samples_per_cell : int
+        Scatterers per cell (>= 1).
+    sampler : str
+        One of ``dart``, ``uniform``, ``cascaded``, ``regular``.
+    fixed_seed : int
+        Seed of every per-cell random stream; ``-1`` means time based.
+    use_rot : bool
+        Whether each cell applies one of the 24 cube rotations to the tile.
+    """
+
+    dimension_mm: tuple[float, float, float]
+    cell_dim_mm: float
+    samples_per_cell: int
+    sampler: str = "dart"
+    fixed_seed: int = 19011998
+    use_rot: bool = True
+
+    @property
+    def cells_per_axis(self) -> tuple[int, int, int]:
+        """Number of cells along x, y, z (``round(Dimension / CellDim)``)."""
+        return tuple(int(round(d / self.cell_dim_mm)) for d in self.dimension_mm)
+
+    @property
+    def n_cells(self) -> int:
+        """Total number of cells in the grid."""
+        nx, ny, nz = self.cells_per_axis
+        return nx * ny * nz
+
+
+@dataclass(frozen=True)
+class FemSettings:
+    """Deformation-model settings (scene key ``FEM``; every field optional).
+
+    ``None`` means "let the preset decide" (see :mod:`fem.presets`).
+
+    Attributes
+    ----------
+    preset : str
+        ``fast``, ``balanced`` (default) or ``accurate``.
+    element : str or None
+        ``P1``, ``P2`` or ``TH`` (Taylor-Hood P2-P1, valid at nu = 0.5).
+    contact : str
+        ``frictionless`` (prescribed normal displacement, default) or ``bonded``.
+    solver : str or None
+        ``mumps`` (direct) or ``cg-gamg`` (iterative).
+    resolution : float or None
+        Scale factor on the preset's element sizes (0.5 = twice as fine).
+    footprint_mm : tuple of 2 float or None
+        Probe footprint (lateral width, elevation height) in mm; default: the
+        acquisition zone's Width x Height.
+    symmetry : bool
+        Solve on the symmetric part of the block when that is exact.
+    """
+
+    preset: str = "balanced"
+    element: str | None = None
+    contact: str = "frictionless"
+    solver: str | None = None
+    resolution: float | None = None
+    footprint_mm: tuple[float, float] | None = None
+    symmetry: bool = True
+
+
+@dataclass(frozen=True)
+class ImagingSettings:
+    """Point-spread function and display settings (scene key ``Imaging``).
+
+    Attributes
+    ----------
+    centre_frequency_mhz : float
+        Transmit centre frequency f0 in MHz.
+    bandwidth : float
+        Fractional -6 dB bandwidth, in (0, 2).
+    speed_of_sound_m_s : float
+        c in m/s.
+    lateral_fwhm_mm, elevation_fwhm_mm : float or None
+        Beam widths (FWHM) in mm; ``None`` derives them from the F-numbers.
+    f_number_lateral, f_number_elevation : float
+        F-numbers used when the widths are not given (FWHM ~ lambda * F#).
+    dynamic_range_db : float
+        Log-compression range in dB (> 0).
+    pixels_lateral, pixels_axial : int
+        Display image size in pixels (thesis: 120 x 150 for 12 x 15 mm).
+    attenuation_db_cm_mhz : float
+        Attenuation in dB/(cm MHz); 0 disables it.
+    tgc : bool
+        Time-gain compensation (undo the attenuation on average).
+    """
+
+    centre_frequency_mhz: float = 7.5
+    bandwidth: float = 0.7
+    speed_of_sound_m_s: float = 1540.0
+    lateral_fwhm_mm: float | None = None
+    elevation_fwhm_mm: float | None = None
+    f_number_lateral: float = 2.0
+    f_number_elevation: float = 4.0
+    dynamic_range_db: float = 50.0
+    pixels_lateral: int = 120
+    pixels_axial: int = 150
+    attenuation_db_cm_mhz: float = 0.0
+    tgc: bool = False
+
+
+@dataclass(frozen=True)
+class OutFile:
+    """SCUS ``OutFile``: how ``sonofem scatterers`` writes its result."""
+
+    mode: str = "SPACE"
+    name: str = "scatterers.txt"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One complete simulation scene, as read from JSON by :func:`phantoms.load_scene`.
+
+    Attributes
+    ----------
+    grid : Grid
+    zone : AcquisitionZone
+        The acquisition zone in the reference (undeformed) configuration.
+    phantom : Phantom
+        Echogenicity and material of every point of the block.
+    force_n : float or None
+        Probe force in N (push along the probe's depth direction).
+    indentation_mm : float or None
+        Probe indentation depth in mm (alternative to ``force_n``).
+    fem : FemSettings
+    imaging : ImagingSettings
+    outfile : OutFile
+    source : str
+        Where the scene came from (a path, or ``"<dict>"``).
+    """
+
+    grid: Grid
+    zone: AcquisitionZone
+    phantom: Phantom
+    force_n: float | None = None
+    indentation_mm: float | None = None
+    fem: FemSettings = field(default_factory=FemSettings)
+    imaging: ImagingSettings = field(default_factory=ImagingSettings)
+    outfile: OutFile = field(default_factory=OutFile)
+    source: str = "<dict>"
+
+    @property
+    def deforms(self) -> bool:
+        """True when the scene asks for a deformation (a non-zero force or depth)."""
+        return bool(self.force_n) or bool(self.indentation_mm)

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Install everything sonofem needs on a fresh Debian 12 or 13 machine (root or sudo).
+# Idempotent: apt runs only for missing packages, pip only when pyproject.toml or
+# this script changed since the last successful run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+APT_PACKAGES=(
+  python3-dolfinx        # dolfinx + petsc4py, mpi4py, ufl, basix, ffcx, MUMPS
+  libopenblas0-pthread   # required: reference BLAS makes MUMPS ~13x slower
+  python3-h5py python3-scipy python3-matplotlib
+  python3-venv python3-pip
+  openmpi-bin make git
+)
+
+SUDO=""
+if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
+
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: apt-get install ${missing[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+PY=/usr/bin/python3
+VENV=.venv
+STAMP=$VENV/.setup-stamp
+want=$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -c1-16)
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ] && [ -x $VENV/bin/python ]; then
+  exit 0
+fi
+
+[ -x $VENV/bin/python ] || $PY -m venv --system-site-packages $VENV
+# Pin Debian's binary packages so pip never installs a second numpy (or petsc4py,
+# mpi4py, h5py, scipy, matplotlib) over the ones dolfinx was built against.
+$PY - > $VENV/constraints.txt <<'PYEOF'
+import importlib.metadata as md
+for name in ("numpy", "petsc4py", "mpi4py", "h5py", "scipy", "matplotlib"):
+    try:
+        print(f"{name}=={md.version(name)}")
+    except md.PackageNotFoundError:
+        pass
+PYEOF
+PIP_DISABLE_PIP_VERSION_CHECK=1 $VENV/bin/python -m pip install -q -c $VENV/constraints.txt -e '.[dev]'
+echo "$want" > "$STAMP"
+$VENV/bin/python -c "import dolfinx, numpy; print(f'setup: dolfinx {dolfinx.__version__}, numpy {numpy.__version__}')"
