@@ -1,36 +1,219 @@
 """The ``sonofem`` command line.
 
-User errors (bad scene, bad option) print one line on stderr and exit with status 2,
-without a traceback.
+User errors (bad scene, bad option, existing output folder) print one line on
+stderr and exit with status 2, without a traceback. Under ``mpirun`` the solve is
+parallel and rank 0 alone builds and writes the images.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+import time
 import warnings
+from pathlib import Path
+
+import numpy as np
 
 from phantoms import SceneError, load_scene
 
 EXIT_USAGE = 2
 
 
+class Progress:
+    """Stage messages on stderr (silenced by ``--quiet``), only on MPI rank 0."""
+
+    def __init__(self, quiet: bool, rank: int = 0):
+        self.quiet = quiet or rank != 0
+        self.t0 = time.perf_counter()
+
+    def __call__(self, message: str) -> None:
+        """Print ``message`` with the elapsed time, unless quiet."""
+        if not self.quiet:
+            dt = time.perf_counter() - self.t0
+            print(f"[sonofem {dt:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+
+def _rank() -> tuple[object | None, int]:
+    if "mpi4py" not in sys.modules and "OMPI_COMM_WORLD_SIZE" not in __import__("os").environ:
+        return None, 0
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD, MPI.COMM_WORLD.rank
+
+
+def _scene(args):
+    scene = load_scene(args.scene)
+    preset = getattr(args, "preset", None)
+    if preset:
+        scene = dataclasses.replace(scene, fem=dataclasses.replace(scene.fem, preset=preset))
+    return scene
+
+
 def _cmd_validate(args) -> int:
     from phantoms.summary import summary
 
-    scene = load_scene(args.scene)
-    print(summary(scene))
+    print(summary(load_scene(args.scene)))
     print("scene is valid")
     return 0
+
+
+def _cmd_run(args) -> int:
+    from sonofem import frame_io, pipeline
+    from sonofem.output import staged_directory
+
+    scene = _scene(args)
+    comm, rank = _rank()
+    progress = Progress(args.quiet, rank)
+    _refuse_existing(args.output, args.force)
+    deformation = None
+    # --no-deform of a Force scene still solves once: the depth follows from the force
+    if scene.deforms and (not args.no_deform or scene.indentation_mm is None):
+        progress("solving the deformation (FEM)")
+        deformation = pipeline.solve_deformation(scene, comm=comm)
+        progress(
+            f"deformation solved: depth {deformation.depth_mm:.3f} mm, "
+            f"force {deformation.reaction_force_n:.4f} N"
+        )
+    if rank != 0:
+        return 0
+    progress("scatterers and B-mode")
+    frame = pipeline.simulate(scene, deform=not args.no_deform, deformation=deformation)
+    with staged_directory(args.output, force=args.force) as stage:
+        frame_io.write_frame_png(frame, stage / "bmode.png")
+        frame_io.write_frame_h5(frame, stage / "frame.h5")
+        if frame.deformation is not None:
+            frame.deformation.write_xdmf(stage / "displacement.xdmf")
+    out = Path(args.output)
+    progress(
+        f"{len(frame.scatterers)} scatterers; stage times "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in frame.timings_s.items())
+    )
+    print(out / "bmode.png")
+    print(out / "frame.h5")
+    if frame.deformation is not None:
+        print(out / "displacement.xdmf")
+    return 0
+
+
+def parse_depths(text: str) -> list[float]:
+    """``"0:4.5:0.5"`` (start:stop:step, stop included) or ``"0,2.5,4.5"`` -> depths in mm."""
+    try:
+        if ":" in text:
+            start, stop, step = (float(v) for v in text.split(":"))
+            if step <= 0 or stop < start:
+                raise ValueError
+            n = int(np.floor((stop - start) / step + 1e-9)) + 1
+            depths = [round(start + i * step, 12) for i in range(n)]
+        else:
+            depths = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise SceneError(
+            f"{text!r} is not START:STOP:STEP (step > 0) or a comma list of depths in mm",
+            "--depths",
+        ) from None
+    if not depths or min(depths) < 0:
+        raise SceneError("depths must be >= 0 mm", "--depths")
+    return depths
+
+
+def _cmd_sweep(args) -> int:
+    from sonofem import frame_io, pipeline
+    from sonofem.output import staged_directory
+
+    scene = _scene(args)
+    depths = parse_depths(args.depths)
+    comm, rank = _rank()
+    progress = Progress(args.quiet, rank)
+    _refuse_existing(args.output, args.force)
+    progress(f"sweep of {len(depths)} depths" + (" from one solve" if not args.no_deform else ""))
+    frames = pipeline.sweep(scene, depths, deform=not args.no_deform, comm=comm)
+    if rank != 0:
+        return 0
+    with staged_directory(args.output, force=args.force) as stage:
+        for i, fr in enumerate(frames):
+            frame_io.write_frame_png(fr, stage / f"frame_{i:03d}.png")
+            frame_io.write_frame_h5(fr, stage / f"frame_{i:03d}.h5")
+        frame_io.write_montage(frames, stage / "montage.png")
+        frame_io.write_gif(frames, stage / "sweep.gif")
+        frame_io.write_force_depth(frames, stage / "force_depth.csv", stage / "force_depth.png")
+    out = Path(args.output)
+    for name in ("montage.png", "sweep.gif", "force_depth.csv", "force_depth.png"):
+        print(out / name)
+    return 0
+
+
+def _cmd_scatterers(args) -> int:
+    import scatterers
+
+    scene = _scene(args)
+    scat = scatterers.extract(scene.grid, scene.zone, weight=scene.phantom.weight)
+    mode = args.mode or scene.outfile.mode
+    path = Path(args.output or scene.outfile.name)
+    if path.exists() and not args.force:
+        raise SceneError(f"{path} exists: choose another -o file or pass --force", "-o")
+    scatterers.write(scat, path, mode=mode, zone=scene.zone, grid=scene.grid)
+    print(f"{len(scat)} scatterers -> {path} ({mode})")
+    return 0
+
+
+def _refuse_existing(outdir, force: bool) -> None:
+    if Path(outdir).exists() and not force:
+        raise SceneError(f"{outdir} exists: choose another -o folder or pass --force", "-o")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = argparse.ArgumentParser(prog="sonofem", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
+
     p = sub.add_parser("validate", help="check a scene file and print a summary")
     p.add_argument("scene", help="scene JSON file")
     p.set_defaults(func=_cmd_validate)
+
+    def common(p, output_help):
+        p.add_argument("scene", help="scene JSON file")
+        p.add_argument("-o", "--output", required=True, help=output_help)
+        p.add_argument("--force", action="store_true", help="replace an existing output")
+        p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+        p.add_argument(
+            "--preset",
+            choices=("fast", "balanced", "accurate"),
+            help="override the scene's FEM.Preset",
+        )
+
+    p = sub.add_parser("run", help="one B-mode frame: deformation, scatterers, image")
+    common(p, "output folder (bmode.png, frame.h5, displacement.xdmf)")
+    p.add_argument(
+        "--no-deform", action="store_true", help="reference image of the same zone, no deformation"
+    )
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("sweep", help="frames at several depths from one solve")
+    common(p, "output folder (frames, montage.png, sweep.gif, force_depth.csv)")
+    p.add_argument(
+        "--no-deform",
+        action="store_true",
+        help="push the zone into undeformed tissue instead (no solve)",
+    )
+    p.add_argument(
+        "--depths",
+        default="0:4.5:0.5",
+        help="START:STOP:STEP or comma list, mm (default 0:4.5:0.5)",
+    )
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("scatterers", help="SCUS's job alone: the zone's scatterers to a file")
+    p.add_argument("scene", help="scene JSON file")
+    p.add_argument("-o", "--output", help="output file (default: the scene's OutFile.Name)")
+    p.add_argument(
+        "--mode",
+        choices=("RAW", "PROJECTED", "SPACE", "NPZ", "HDF5"),
+        help="override the scene's OutFile.Mode",
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing file")
+    p.set_defaults(func=_cmd_scatterers)
     return parser
 
 
@@ -44,11 +227,11 @@ def main(argv=None) -> int:
     warnings.showwarning = _show_warning
     try:
         return args.func(args)
-    except SceneError as exc:
+    except (SceneError, ValueError) as exc:
         print(f"sonofem: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print("sonofem: interrupted", file=sys.stderr)
+        print("sonofem: interrupted; no output was written under a final name", file=sys.stderr)
         return 130
 
 

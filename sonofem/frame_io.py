@@ -1,0 +1,166 @@
+"""Writing frames: ``frame.h5`` (arrays + provenance), ``bmode.png``, montages and GIFs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+import imaging
+from phantoms import Scene
+from sonofem.output import atomic_path
+
+
+def scene_json(scene: Scene) -> str:
+    """The validated scene as JSON (every default filled in), for provenance."""
+    return json.dumps(dataclasses.asdict(scene), default=_plain, sort_keys=True)
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def dolfinx_version() -> str:
+    """The installed dolfinx version, or ``"none"`` (the reference path needs no dolfinx)."""
+    try:
+        import dolfinx
+    except ImportError:
+        return "none"
+    return dolfinx.__version__
+
+
+def write_frame_h5(frame, path) -> Path:
+    """Write one frame to HDF5 (written under a temporary name, then renamed).
+
+    Datasets: ``bmode`` (axial x lateral, dB), ``envelope``, ``rf`` (fine grid),
+    ``lateral_mm``, ``depth_mm``, ``rf_lateral_mm``, ``rf_depth_mm``,
+    ``scatterers/positions`` ((N, 3) probe frame: lateral, elevation, depth, mm),
+    ``scatterers/amplitudes`` (N,). Attributes: ``force_N``, ``depth_mm``,
+    ``dolfinx_version``, ``scene`` (JSON), ``timing_<stage>_s``.
+    """
+    path = Path(path)
+    img = frame.image
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        h5["bmode"] = img.bmode_db
+        h5["envelope"] = img.envelope
+        h5["rf"] = img.rf
+        h5["lateral_mm"] = img.lateral_mm
+        h5["depth_mm"] = img.depth_mm
+        h5["rf_lateral_mm"] = img.rf_lateral_mm
+        h5["rf_depth_mm"] = img.rf_depth_mm
+        h5["scatterers/positions"] = frame.probe_positions_mm
+        h5["scatterers/amplitudes"] = frame.scatterers.amplitudes
+        h5.attrs["force_N"] = np.nan if frame.force_n is None else frame.force_n
+        h5.attrs["depth_mm"] = frame.depth_mm
+        h5.attrs["dolfinx_version"] = dolfinx_version()
+        h5.attrs["scene"] = scene_json(frame.scene)
+        h5.attrs["units"] = "mm, N, kPa, MHz, dB"
+        for stage, seconds in frame.timings_s.items():
+            h5.attrs[f"timing_{stage}_s"] = seconds
+    return path
+
+
+def write_frame_png(frame, path, title: str | None = None) -> Path:
+    """Write the frame's B-mode image as a PNG with mm axes and a dB colour bar."""
+    if title is None:
+        title = f"depth {frame.depth_mm:.2f} mm" + (
+            f", force {frame.force_n:.3f} N" if frame.force_n is not None else " (reference)"
+        )
+    imaging.save_png(frame.image, path, title=title)
+    return Path(path)
+
+
+def write_montage(frames, path, columns: int | None = None) -> Path:
+    """Write a grid of B-mode images (one per frame) as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(frames)
+    cols = columns or min(n, 5)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 3.2 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, fr in zip(axes.ravel(), frames, strict=False):
+        _show(ax, fr)
+    fig.tight_layout()
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def _show(ax, frame):
+    img = frame.image
+    dr = frame.scene.imaging.dynamic_range_db
+    extent = [img.lateral_mm[0], img.lateral_mm[-1], img.depth_mm[-1], img.depth_mm[0]]
+    ax.imshow(img.bmode_db, cmap="gray", vmin=-dr, vmax=0, extent=extent, aspect="equal")
+    ax.set_title(f"{frame.depth_mm:.1f} mm", fontsize=9)
+    ax.axis("on")
+    ax.set_xlabel("lateral (mm)", fontsize=7)
+    ax.set_ylabel("depth (mm)", fontsize=7)
+    ax.tick_params(labelsize=6)
+
+
+def write_gif(frames, path, fps: float = 4.0) -> Path:
+    """Write the frames' B-mode images as an animated GIF (Pillow)."""
+    from PIL import Image as PILImage
+
+    dr = frames[0].scene.imaging.dynamic_range_db
+    pictures = []
+    for fr in frames:
+        grey = np.clip((fr.image.bmode_db + dr) / dr, 0, 1)
+        pictures.append(
+            PILImage.fromarray((grey * 255).astype(np.uint8)).resize(
+                (grey.shape[1] * 3, grey.shape[0] * 3)
+            )
+        )
+    with atomic_path(Path(path)) as tmp:
+        pictures[0].save(
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=pictures[1:],
+            duration=int(1000 / fps),
+            loop=0,
+        )
+    return Path(path)
+
+
+def write_force_depth(frames, csv_path, png_path) -> tuple[Path, Path]:
+    """Write ``depth_mm,force_N`` for a sweep as CSV and as a plot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    depth = np.array([f.depth_mm for f in frames])
+    force = np.array([0.0 if f.force_n is None else f.force_n for f in frames])
+    with atomic_path(Path(csv_path)) as tmp:
+        np.savetxt(
+            tmp,
+            np.column_stack([depth, force]),
+            delimiter=",",
+            fmt="%.6g",
+            header="depth_mm,force_N",
+            comments="",
+        )
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.plot(depth, force, "o-")
+    ax.set_xlabel("indentation (mm)")
+    ax.set_ylabel("reaction force (N)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(Path(png_path)) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    return Path(csv_path), Path(png_path)

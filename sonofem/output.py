@@ -1,0 +1,79 @@
+"""Output folders that never hold half-written results.
+
+Everything is written into a hidden staging folder beside the target; only when
+every file is complete is the folder renamed into place. An existing target is
+refused unless ``force=True``, in which case it is replaced in one rename.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from phantoms import SceneError
+
+
+@contextlib.contextmanager
+def staged_directory(outdir, *, force: bool = False):
+    """Yield a staging folder that becomes ``outdir`` when the block succeeds.
+
+    Parameters
+    ----------
+    outdir : str or Path
+        Final output folder.
+    force : bool
+        Replace an existing ``outdir``.
+
+    Yields
+    ------
+    Path
+        The staging folder to write into. On any exception (including Ctrl-C)
+        it is removed and ``outdir`` is left as it was.
+
+    Raises
+    ------
+    SceneError
+        ``outdir`` exists and ``force`` is false, or its parent is not writable.
+    """
+    outdir = Path(outdir)
+    if outdir.exists() and not force:
+        raise SceneError(f"{outdir} exists: choose another -o folder or pass --force", "-o")
+    parent = outdir.resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.partial-", dir=parent))
+    except OSError as exc:
+        raise SceneError(f"cannot write into {parent}: {exc.strerror}", "-o") from None
+    try:
+        yield stage
+        if outdir.exists():
+            trash = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.old-", dir=parent))
+            os.replace(outdir, trash / outdir.name)
+            os.replace(stage, outdir)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(stage, outdir)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+
+
+def atomic_path(path) -> contextlib.AbstractContextManager[Path]:
+    """Context manager yielding a temporary name beside ``path``, renamed on success."""
+    return _atomic_path(Path(path))
+
+
+@contextlib.contextmanager
+def _atomic_path(path: Path):
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise

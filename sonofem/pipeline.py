@@ -1,0 +1,187 @@
+"""The thesis's workflow (Figure 3.1) as functions: deformation -> scatterers -> B-mode.
+
+``simulate(scene)`` makes one frame. The model does only what the scene needs: no
+mesh and no solve without a force or a depth, and one solve for a whole depth sweep
+(linear elasticity: the displacement is proportional to the depth).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import imaging
+import scatterers
+from phantoms import AcquisitionZone, Scene
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One simulated B-mode frame and what produced it.
+
+    Attributes
+    ----------
+    scene : Scene
+    depth_mm : float
+        Probe indentation in mm (0 without deformation).
+    force_n : float or None
+        Reaction force on the probe in N (None without deformation).
+    zone : AcquisitionZone
+        The acquisition zone in the deformed configuration.
+    scatterers : scatterers.Scatterers
+        Scatterers inside ``zone``, world coordinates in mm.
+    probe_positions_mm : (N, 3) ndarray
+        The same scatterers in the probe frame (lateral, elevation, depth), mm.
+    image : imaging.Image
+        RF, envelope and B-mode (dB) arrays with their axes in mm.
+    deformation : object or None
+        The ``fem`` deformation used (None for a reference frame).
+    timings_s : dict
+        Wall time of each stage in seconds.
+    """
+
+    scene: Scene
+    depth_mm: float
+    force_n: float | None
+    zone: AcquisitionZone
+    scatterers: scatterers.Scatterers
+    probe_positions_mm: np.ndarray
+    image: imaging.Image
+    deformation: object | None = None
+    timings_s: dict = field(default_factory=dict)
+
+
+def solve_deformation(scene: Scene, *, depth_mm=None, force_n=None, comm=None):
+    """The scene's deformation, or None when the scene asks for none.
+
+    Parameters
+    ----------
+    scene : Scene
+    depth_mm, force_n : float, optional
+        Override the scene's ``Indentation`` (mm) or ``Force`` (N).
+    comm : mpi4py communicator, optional
+        Defaults to ``MPI.COMM_WORLD``; the solve is collective.
+
+    Returns
+    -------
+    fem.Deformation or None
+    """
+    if depth_mm is None and force_n is None:
+        depth_mm, force_n = scene.indentation_mm, scene.force_n
+    if not depth_mm and not force_n:
+        return None
+    import fem  # dolfinx only when a solve is needed
+
+    kwargs = {} if comm is None else {"comm": comm}
+    return fem.solve(scene, depth_mm=depth_mm, force_n=force_n, **kwargs)
+
+
+def simulate(
+    scene: Scene, *, deform: bool = True, deformation=None, depth_mm=None, force_n=None, comm=None
+) -> Frame:
+    """Simulate one B-mode frame of ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+    deform : bool
+        False gives the thesis's "previous work" image: the zone pushed ``depth``
+        mm into *undeformed* tissue (no solve when the depth is known; a Force
+        scene still needs one solve to know how deep the probe went).
+    deformation : fem.Deformation, optional
+        A deformation solved earlier (e.g. ``previous.scaled(k)`` in a sweep).
+    depth_mm, force_n : float, optional
+        Override the scene's load.
+    comm : mpi4py communicator, optional
+        For the solve.
+
+    Returns
+    -------
+    Frame
+    """
+    timings = {}
+    start = time.perf_counter()
+    if deformation is None and (deform or (depth_mm is None and _wants_force(scene, force_n))):
+        deformation = solve_deformation(scene, depth_mm=depth_mm, force_n=force_n, comm=comm)
+        if deformation is not None:
+            timings["deformation"] = time.perf_counter() - start
+    grid, zone, weight = scene.grid, scene.zone, scene.phantom.weight
+    start = time.perf_counter()
+    if deform:
+        depth = 0.0 if deformation is None else float(deformation.depth_mm)
+    elif depth_mm is not None:
+        depth = float(depth_mm)
+    elif deformation is not None:
+        depth = float(deformation.depth_mm)
+    else:
+        depth = float(scene.indentation_mm or 0.0)
+    if deform and depth != 0:
+        scat, zone = scatterers.deformed_frame(
+            grid,
+            zone,
+            deformation.displacement_at,
+            deformation.max_abs_displacement_mm,
+            weight=weight,
+        )
+    else:
+        if depth != 0:
+            zone = zone.moved(depth * zone.depth_direction)
+        scat = scatterers.extract(grid, zone, weight=weight)
+    probe = scat.in_probe_frame(zone)
+    timings["scatterers"] = time.perf_counter() - start
+    start = time.perf_counter()
+    image = imaging.simulate_bmode(
+        probe,
+        scat.amplitudes,
+        width_mm=zone.width_mm,
+        depth_mm=zone.depth_mm,
+        settings=scene.imaging,
+    )
+    timings["bmode"] = time.perf_counter() - start
+    moved = deform and depth != 0
+    return Frame(
+        scene=scene,
+        depth_mm=depth,
+        force_n=float(deformation.reaction_force_n) if moved else None,
+        zone=zone,
+        scatterers=scat,
+        probe_positions_mm=probe,
+        image=image,
+        deformation=deformation if moved else None,
+        timings_s=timings,
+    )
+
+
+def _wants_force(scene: Scene, force_n) -> bool:
+    return bool(force_n) or (scene.indentation_mm is None and bool(scene.force_n))
+
+
+def sweep(scene: Scene, depths_mm, *, deform: bool = True, comm=None) -> list[Frame]:
+    """Frames at several indentation depths from a single solve.
+
+    Parameters
+    ----------
+    scene : Scene
+    depths_mm : sequence of float
+        Indentation depths in mm, each >= 0.
+    deform : bool
+        False: the zone pushed into undeformed tissue (no solve at all).
+    comm : mpi4py communicator, optional
+
+    Returns
+    -------
+    list of Frame
+        One frame per depth; depth 0 is the reference frame.
+    """
+    depths = [float(d) for d in depths_mm]
+    if not deform:
+        return [simulate(scene, deform=False, depth_mm=d) for d in depths]
+    deepest = max(depths)
+    base = solve_deformation(scene, depth_mm=deepest, comm=comm) if deepest > 0 else None
+    frames = []
+    for d in depths:
+        deformation = base.scaled(d / deepest) if (base is not None and d > 0) else None
+        frames.append(simulate(scene, deform=d > 0, deformation=deformation))
+    return frames
