@@ -11,6 +11,7 @@ APT_PACKAGES=(
   python3-h5py python3-scipy python3-matplotlib
   python3-venv python3-pip
   openmpi-bin make git
+  libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libx11-6   # pyvista/VTK off-screen (EGL)
 )
 
 SUDO=""

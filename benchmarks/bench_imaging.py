@@ -1,0 +1,88 @@
+"""Benchmark: B-mode simulation time against the number of scatterers and the image size.
+
+Run from the repository root:
+
+    .venv/bin/python benchmarks/bench_imaging.py [--repeats 15]
+
+Prints a Markdown table: median (and min) wall time of ``imaging.simulate_bmode``
+over the repeats, after one warm-up call, for 5k, 160k and 750k scatterers
+uniform in the zone (elevation +-0.5 mm, N(0, 1) amplitudes), at the thesis
+size (12 x 15 mm, 120 x 150 px) and at 4x that size (24 x 30 mm, 240 x 300 px:
+4x the area and 4x the pixels). Target (issue 5): 160k scatterers in <= 50 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import imaging  # noqa: E402
+from phantoms.scene import ImagingSettings  # noqa: E402
+
+SIZES = {  # name: (width_mm, depth_mm, pixels_lateral, pixels_axial)
+    "thesis 12x15 mm, 120x150 px": (12.0, 15.0, 120, 150),
+    "4x 24x30 mm, 240x300 px": (24.0, 30.0, 240, 300),
+}
+COUNTS = (5_000, 160_000, 750_000)
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def time_one(width, depth, settings, n, repeats, rng):
+    positions = np.column_stack([
+        rng.uniform(-width / 2, width / 2, n),
+        rng.uniform(-0.5, 0.5, n),
+        rng.uniform(0.0, depth, n),
+    ])
+    amplitudes = rng.standard_normal(n)
+    image = imaging.simulate_bmode(positions, amplitudes, width_mm=width, depth_mm=depth,
+                                   settings=settings)  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        imaging.simulate_bmode(positions, amplitudes, width_mm=width, depth_mm=depth,
+                               settings=settings)
+        times.append(time.perf_counter() - start)
+    return image, times
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=15)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(0)
+    print(f"machine: {os.cpu_count()} CPUs, {cpu_model()}; numpy {np.__version__}, "
+          f"python {platform.python_version()}; repeats {args.repeats}")
+    print()
+    print("| image | RF grid (depth x lateral) | scatterers | median ms | min ms |"
+          " Mscatterers/s |")
+    print("|---|---|---:|---:|---:|---:|")
+    for name, (width, depth, nx, nz) in SIZES.items():
+        settings = ImagingSettings(pixels_lateral=nx, pixels_axial=nz)
+        for n in COUNTS:
+            image, times = time_one(width, depth, settings, n, args.repeats, rng)
+            median = statistics.median(times)
+            grid = "x".join(str(s) for s in image.rf.shape)
+            print(f"| {name} | {grid} | {n:,} | {median * 1e3:.1f} | {min(times) * 1e3:.1f} |"
+                  f" {n / median / 1e6:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

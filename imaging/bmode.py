@@ -1,0 +1,355 @@
+"""Convolution B-mode: scatterers in the probe frame -> RF, envelope and log image.
+
+The image is ``s(x, z) = sum_k a_k h(x - x_k, y_k, z - z_k)`` with the Gaussian
+PSF ``h`` of :mod:`imaging.psf`. Because ``h`` is a real Gaussian envelope
+times the carrier ``exp(j k z)`` (``k = 4 pi / lambda``),
+
+    s(x, z) = exp(j k z) * sum_k c_k g(x - x_k, z - z_k),   c_k = a_k w(y_k) exp(-j k z_k),
+
+where ``g`` is the real envelope and ``w(y) = exp(-y^2 / 2 sy^2)``. The phase of
+every scatterer is therefore exact, whatever the grid: its complex weight
+``c_k`` is spread onto the RF grid by linear (cloud-in-cell) interpolation,
+which keeps its sub-sample centroid, and the map is convolved with ``g``, one
+FFT convolution per axis (``g`` is separable). The RF is ``Re(s)`` and the
+envelope ``|s|`` (``s`` is the analytic signal of the PSF model).
+
+The RF grid has ``dz <= lambda / 8`` and ``dz <= sigma_z / 2``, ``dx <= sigma_x / 2``;
+the envelope is then sampled at the display pixel centres and log-compressed.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage, signal
+
+from imaging.psf import PSF, psf_from_settings
+from phantoms.errors import SceneError, SceneWarning
+from phantoms.scene import ImagingSettings
+
+#: Kernels and the padding of the RF grid reach this many sigmas.
+KERNEL_HALF_WIDTH_SIGMA = 4.0
+
+#: Largest RF grid (samples, padding included) simulated: 2.5e7 complex = 400 MB.
+MAX_RF_SAMPLES = 25_000_000
+
+
+class EmptyImageWarning(SceneWarning):
+    """No scatterer contributes to the image: the result is all zero (black)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Image:
+    """One simulated B-mode frame (arrays are read-only).
+
+    Attributes
+    ----------
+    rf : (n_depth_rf, n_lateral_rf) ndarray of float
+        RF signal (real part of the analytic signal), arbitrary units, on the RF grid.
+    envelope : (n_depth_rf, n_lateral_rf) ndarray of float
+        Envelope ``|analytic signal|`` on the RF grid (same units as ``rf``).
+    bmode_db : (pixels_axial, pixels_lateral) ndarray of float
+        Log-compressed envelope ``20 log10(A / A_max)`` in dB, in ``[-DR, 0]``,
+        on the display grid (``A_max``: the maximum of ``envelope``).
+    lateral_mm : (pixels_lateral,) ndarray of float
+        Display pixel centres along the lateral axis, mm, in ``[-width/2, width/2]``.
+    depth_mm : (pixels_axial,) ndarray of float
+        Display pixel centres along depth, mm, in ``[0, depth]``.
+    rf_lateral_mm : (n_lateral_rf,) ndarray of float
+        RF grid along the lateral axis, mm (from ``-width/2`` to ``width/2``).
+    rf_depth_mm : (n_depth_rf,) ndarray of float
+        RF grid along depth, mm (from 0 to ``depth``).
+    settings : phantoms.ImagingSettings
+    psf : imaging.PSF
+    n_scatterers : int
+        Scatterers that contributed (those within the PSF reach of the zone).
+    """
+
+    rf: np.ndarray
+    envelope: np.ndarray
+    bmode_db: np.ndarray
+    lateral_mm: np.ndarray
+    depth_mm: np.ndarray
+    rf_lateral_mm: np.ndarray
+    rf_depth_mm: np.ndarray
+    settings: ImagingSettings
+    psf: PSF
+    n_scatterers: int
+
+    @property
+    def rf_spacing_mm(self) -> tuple[float, float]:
+        """RF grid spacing ``(dz, dx)`` in mm (depth, lateral)."""
+        return (
+            float(self.rf_depth_mm[1] - self.rf_depth_mm[0]),
+            float(self.rf_lateral_mm[1] - self.rf_lateral_mm[0]),
+        )
+
+
+@dataclass(frozen=True)
+class _Axis:
+    """A uniform sample axis ``start + i * step``, ``i = -pad .. n - 1 + pad``."""
+
+    start_mm: float
+    step_mm: float
+    n: int
+    pad: int
+
+    @property
+    def samples_mm(self) -> np.ndarray:
+        """The ``n`` unpadded sample positions, mm."""
+        return self.start_mm + self.step_mm * np.arange(self.n)
+
+    @property
+    def n_padded(self) -> int:
+        return self.n + 2 * self.pad
+
+
+def _axis(start_mm: float, length_mm: float, max_step_mm: float, sigma_mm: float) -> _Axis:
+    """Uniform axis covering ``[start, start + length]`` with step <= ``max_step_mm``."""
+    n = max(2, math.ceil(length_mm / max_step_mm) + 1)
+    step = length_mm / (n - 1)
+    pad = math.ceil(KERNEL_HALF_WIDTH_SIGMA * sigma_mm / step) + 1
+    return _Axis(start_mm, step, n, pad)
+
+
+def _rf_axes(width_mm: float, depth_mm: float, psf: PSF) -> tuple[_Axis, _Axis]:
+    """The RF grid: ``(depth_axis, lateral_axis)``.
+
+    Depth step ``<= min(lambda / 8, sigma_z / 2)``, lateral step ``<= sigma_x / 2``.
+    """
+    dz = min(psf.wavelength_mm / 8.0, psf.sigma_axial_mm / 2.0)
+    dx = psf.sigma_lateral_mm / 2.0
+    depth = _axis(0.0, depth_mm, dz, psf.sigma_axial_mm)
+    lateral = _axis(-width_mm / 2.0, width_mm, dx, psf.sigma_lateral_mm)
+    if depth.n_padded * lateral.n_padded > MAX_RF_SAMPLES:
+        raise SceneError(
+            f"a {width_mm} x {depth_mm} mm image needs an RF grid of {depth.n_padded} x "
+            f"{lateral.n_padded} samples (steps {depth.step_mm:.4f} x {lateral.step_mm:.4f} mm "
+            f"for this PSF), more than {MAX_RF_SAMPLES:,}; image a smaller zone",
+            field="AcquisitionZone",
+        )
+    return depth, lateral
+
+
+def _check_inputs(positions, amplitudes, width_mm, depth_mm):
+    for name, key, value in (("width_mm", "Width", width_mm), ("depth_mm", "Depth", depth_mm)):
+        if not (np.isscalar(value) and np.isfinite(value) and value > 0):
+            raise SceneError(f"{name} must be a finite number > 0 mm, got {value!r}",
+                             field=f"AcquisitionZone.{key}")
+    positions = np.asarray(positions, dtype=float)
+    amplitudes = np.asarray(amplitudes, dtype=float)
+    if positions.ndim != 2 or positions.shape[1] != 3:
+        raise SceneError(f"probe_positions_mm must have shape (N, 3) (lateral, elevation, "
+                         f"depth), got {positions.shape}", field="probe_positions_mm")
+    if amplitudes.shape != (positions.shape[0],):
+        raise SceneError(f"amplitudes must have shape ({positions.shape[0]},) to match the "
+                         f"positions, got {amplitudes.shape}", field="amplitudes")
+    if not np.isfinite(amplitudes).all():
+        bad = int(np.count_nonzero(~np.isfinite(amplitudes)))
+        raise SceneError(f"{bad} amplitudes are NaN or infinite; every scatterer needs a "
+                         "finite amplitude", field="amplitudes")
+    if not np.isfinite(positions).all():
+        raise SceneError("probe_positions_mm contains NaN or infinite coordinates",
+                         field="probe_positions_mm")
+    return positions, amplitudes
+
+
+def attenuation_gain(depth_mm, settings: ImagingSettings) -> np.ndarray:
+    """Two-way amplitude attenuation ``10^(-alpha f0 2 z / 20)`` at ``depth_mm``.
+
+    Parameters
+    ----------
+    depth_mm : array_like of float, mm
+    settings : phantoms.ImagingSettings
+        ``attenuation_db_cm_mhz`` (alpha) and ``centre_frequency_mhz`` (f0).
+
+    Returns
+    -------
+    ndarray of float
+        Amplitude factor in (0, 1]; 1 when the attenuation is 0. The downshift
+        of the centre frequency with depth is neglected.
+    """
+    loss_db = (settings.attenuation_db_cm_mhz * settings.centre_frequency_mhz
+               * 2.0 * np.asarray(depth_mm, dtype=float) / 10.0)
+    return 10.0 ** (-loss_db / 20.0)
+
+
+def _scatterer_map(positions, amplitudes, psf, settings, depth_axis, lateral_axis):
+    """Complex weights spread onto the padded RF grid (linear interpolation).
+
+    Returns the map, shape ``(depth_axis.n_padded, lateral_axis.n_padded)``,
+    and the number of scatterers with a non-zero amplitude that fall on it.
+    """
+    lateral, elevation, depth = np.ascontiguousarray(positions.T)
+    nz, nx = depth_axis.n_padded, lateral_axis.n_padded
+    u = (depth - depth_axis.start_mm) * (1.0 / depth_axis.step_mm) + depth_axis.pad
+    v = (lateral - lateral_axis.start_mm) * (1.0 / lateral_axis.step_mm) + lateral_axis.pad
+    inside = (u >= 0) & (u < nz - 1) & (v >= 0) & (v < nx - 1)
+    if not inside.all():
+        u, v, elevation, depth, amplitudes = (
+            a[inside] for a in (u, v, elevation, depth, amplitudes))
+    # amplitude x elevation profile x two-way attenuation, in one exponential
+    exponent = (-0.5 / psf.sigma_elevation_mm**2) * elevation**2
+    if settings.attenuation_db_cm_mhz > 0:
+        exponent += np.log(attenuation_gain(1.0, settings)) * depth
+    weight = amplitudes * np.exp(exponent)
+    phase = -psf.wavenumber_rad_mm * depth
+    real_weight, imag_weight = weight * np.cos(phase), weight * np.sin(phase)
+    iu = u.astype(np.intp)  # u, v >= 0: truncation is floor
+    iv = v.astype(np.intp)
+    tu, tv = u - iu, v - iv
+    flat = iu * nx + iv
+    corners = ((0, (1 - tu) * (1 - tv)), (1, (1 - tu) * tv), (nx, tu * (1 - tv)), (nx + 1, tu * tv))
+    real = np.zeros(nz * nx)
+    imag = np.zeros(nz * nx)
+    for offset, fraction in corners:
+        index = flat + offset
+        real += np.bincount(index, real_weight * fraction, minlength=nz * nx)
+        imag += np.bincount(index, imag_weight * fraction, minlength=nz * nx)
+    return (real + 1j * imag).reshape(nz, nx), int(np.count_nonzero(amplitudes))
+
+
+def _gaussian_kernel(sigma_mm: float, step_mm: float) -> np.ndarray:
+    """Sampled Gaussian ``exp(-u^2 / 2 s^2)``, corrected for linear interpolation.
+
+    Linear interpolation at fraction ``t`` adds a variance ``t (1 - t) step^2``,
+    between 0 and ``step^2 / 4``; the kernel variance is reduced by the middle
+    of that range, ``step^2 / 8``: with ``step <= sigma / 2`` the FWHM of any one
+    scatterer's image is within 2 % of the PSF's (-1.5 % to +1.8 % measured).
+    """
+    sigma = math.sqrt(sigma_mm**2 - step_mm**2 / 8.0)
+    half = math.ceil(KERNEL_HALF_WIDTH_SIGMA * sigma_mm / step_mm)
+    u = step_mm * np.arange(-half, half + 1)
+    return np.exp(-0.5 * (u / sigma) ** 2)
+
+
+def _convolve(scatterer_map, psf, depth_axis, lateral_axis):
+    """Separable FFT convolution with the PSF envelope, cropped to the unpadded grid."""
+    kz = _gaussian_kernel(psf.sigma_axial_mm, depth_axis.step_mm)
+    kx = _gaussian_kernel(psf.sigma_lateral_mm, lateral_axis.step_mm)
+    out = signal.fftconvolve(scatterer_map, kz[:, None], mode="same", axes=0)
+    out = signal.fftconvolve(out, kx[None, :], mode="same", axes=1)
+    pz, px = depth_axis.pad, lateral_axis.pad
+    return out[pz:pz + depth_axis.n, px:px + lateral_axis.n]
+
+
+def _baseband(positions, amplitudes, psf, settings, depth_axis, lateral_axis):
+    """Baseband (IQ) image ``sum_k c_k g(x - x_k, z - z_k)`` on the RF grid, TGC applied.
+
+    Returns it, shape ``(depth_axis.n, lateral_axis.n)`` complex, and the number of
+    contributing scatterers (0: an all-zero image).
+    """
+    scatterer_map, n_used = _scatterer_map(
+        positions, amplitudes, psf, settings, depth_axis, lateral_axis
+    )
+    if n_used == 0 or not scatterer_map.any():
+        return np.zeros((depth_axis.n, lateral_axis.n), dtype=complex), 0
+    baseband = _convolve(scatterer_map, psf, depth_axis, lateral_axis)
+    if settings.tgc and settings.attenuation_db_cm_mhz > 0:
+        baseband /= attenuation_gain(depth_axis.samples_mm, settings)[:, None]
+    return baseband, n_used
+
+
+def display_axes(width_mm: float, depth_mm: float, settings: ImagingSettings):
+    """Display pixel centres ``(depth_mm, lateral_mm)``, each a 1-D array in mm."""
+    depth = (np.arange(settings.pixels_axial) + 0.5) * depth_mm / settings.pixels_axial
+    lateral = (-width_mm / 2.0
+               + (np.arange(settings.pixels_lateral) + 0.5) * width_mm / settings.pixels_lateral)
+    return depth, lateral
+
+
+def log_compress(envelope, envelope_max: float, dynamic_range_db: float) -> np.ndarray:
+    """``20 log10(A / A_max)`` clipped to ``[-DR, 0]`` dB; all ``-DR`` if ``A_max`` is 0."""
+    envelope = np.asarray(envelope, dtype=float)
+    if envelope_max <= 0:
+        return np.full(envelope.shape, -float(dynamic_range_db))
+    floor = envelope_max * 10.0 ** (-dynamic_range_db / 20.0)
+    db = 20.0 * np.log10(np.maximum(envelope, floor) / envelope_max)
+    return np.clip(db, -dynamic_range_db, 0.0)
+
+
+def _resample(envelope, depth_axis, lateral_axis, depth_mm, lateral_mm):
+    """Linear interpolation of the RF-grid envelope at the display pixel centres."""
+    iz = (depth_mm - depth_axis.start_mm) / depth_axis.step_mm
+    ix = (lateral_mm - lateral_axis.start_mm) / lateral_axis.step_mm
+    zz, xx = np.meshgrid(iz, ix, indexing="ij")
+    return ndimage.map_coordinates(envelope, [zz, xx], order=1, mode="nearest")
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    array.flags.writeable = False
+    return array
+
+
+def simulate_bmode(
+    probe_positions_mm,
+    amplitudes,
+    *,
+    width_mm: float,
+    depth_mm: float,
+    settings: ImagingSettings | None = None,
+) -> Image:
+    """Simulate one B-mode frame by convolution with the Gaussian PSF.
+
+    Parameters
+    ----------
+    probe_positions_mm : (N, 3) array_like of float, mm, probe frame
+        Scatterer positions ``(lateral, elevation, depth)``; depth 0 is the probe face.
+    amplitudes : (N,) array_like of float
+        Scatterer amplitudes (SCUS: N(0, 1) times the echogenicity Value).
+    width_mm, depth_mm : float, mm
+        The image spans lateral ``[-width/2, width/2]`` and depth ``[0, depth]``.
+        Scatterers outside it but within 4 PSF sigmas still contribute to its edges.
+    settings : phantoms.ImagingSettings, optional
+        Probe and display settings (default: ``ImagingSettings()``).
+
+    Returns
+    -------
+    Image
+        RF and envelope on the RF grid, the log image on the display grid.
+
+    Raises
+    ------
+    phantoms.SceneError
+        For bad settings, sizes, shapes, or NaN amplitudes or positions.
+
+    Warns
+    -----
+    EmptyImageWarning
+        If no scatterer with a non-zero amplitude lies within reach of the image;
+        the result is then all zero (``bmode_db`` all ``-DR``).
+    """
+    settings = ImagingSettings() if settings is None else settings
+    psf = psf_from_settings(settings)
+    positions, amplitudes = _check_inputs(probe_positions_mm, amplitudes, width_mm, depth_mm)
+    depth_axis, lateral_axis = _rf_axes(width_mm, depth_mm, psf)
+    baseband, n_used = _baseband(positions, amplitudes, psf, settings, depth_axis, lateral_axis)
+    if n_used == 0:
+        warnings.warn(
+            f"no scatterer with a non-zero weighted amplitude lies in the {width_mm} x "
+            f"{depth_mm} mm image (of {positions.shape[0]} given): the image is all zero",
+            EmptyImageWarning, stacklevel=2,
+        )
+    rf_depth = depth_axis.samples_mm
+    envelope = np.abs(baseband)
+    carrier = np.exp(1j * psf.wavenumber_rad_mm * rf_depth)
+    rf = (baseband * carrier[:, None]).real
+    depth_px, lateral_px = display_axes(width_mm, depth_mm, settings)
+    display = _resample(envelope, depth_axis, lateral_axis, depth_px, lateral_px)
+    bmode_db = log_compress(display, float(envelope.max()), settings.dynamic_range_db)
+    return Image(
+        rf=_frozen(rf),
+        envelope=_frozen(envelope),
+        bmode_db=_frozen(bmode_db),
+        lateral_mm=_frozen(lateral_px),
+        depth_mm=_frozen(depth_px),
+        rf_lateral_mm=_frozen(lateral_axis.samples_mm),
+        rf_depth_mm=_frozen(rf_depth),
+        settings=settings,
+        psf=psf,
+        n_scatterers=n_used,
+    )

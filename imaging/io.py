@@ -1,0 +1,130 @@
+"""Writing images: a PNG for people, an HDF5 file for programs.
+
+Both writers go through a temporary file in the target directory and
+``os.replace``, so a reader never sees a half-written file. matplotlib and
+h5py are imported only when a writer is called.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+
+from imaging.bmode import Image
+from imaging.psf import settings_attributes
+
+_ARRAYS = {
+    "rf": "RF signal on the RF grid (depth x lateral), arbitrary units",
+    "envelope": "envelope |analytic signal| on the RF grid (depth x lateral)",
+    "bmode_db": "log-compressed envelope on the display grid (depth x lateral), dB",
+    "lateral_mm": "display pixel centres, lateral, mm",
+    "depth_mm": "display pixel centres, depth, mm",
+    "rf_lateral_mm": "RF grid, lateral, mm",
+    "rf_depth_mm": "RF grid, depth, mm",
+}
+
+
+@contextlib.contextmanager
+def _atomic_path(path: str | os.PathLike, suffix: str) -> Iterator[str]:
+    """Yield a temporary path next to ``path``; move it onto ``path`` on success."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def save_png(image: Image, path: str | os.PathLike, title: str | None = None,
+             *, dpi: int = 150) -> Path:
+    """Write the B-mode image as a grey-scale PNG with mm axes and a dB colour bar.
+
+    Parameters
+    ----------
+    image : imaging.Image
+    path : str or path-like
+        Output file (parent directories are created).
+    title : str, optional
+        Figure title.
+    dpi : int
+        Resolution of the 6.4 x 4.8 inch figure.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    dr = image.settings.dynamic_range_db
+    # the image spans the zone: the RF grid runs edge to edge
+    extent = (image.rf_lateral_mm[0], image.rf_lateral_mm[-1],
+              image.rf_depth_mm[-1], image.rf_depth_mm[0])
+    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    im = ax.imshow(image.bmode_db, cmap="gray", vmin=-dr, vmax=0.0, extent=extent,
+                   aspect="equal", interpolation="nearest")
+    ax.set_xlabel("Lateral (mm)")
+    ax.set_ylabel("Depth (mm)")
+    if title:
+        ax.set_title(title)
+    fig.colorbar(im, ax=ax, label="Amplitude (dB)")
+    with _atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi)
+    return Path(path)
+
+
+def save_hdf5(image: Image, path: str | os.PathLike,
+              extra_attrs: Mapping[str, object] | None = None) -> Path:
+    """Write the arrays and the settings of ``image`` to an HDF5 file.
+
+    Layout: one dataset per array (``rf``, ``envelope``, ``bmode_db``,
+    ``lateral_mm``, ``depth_mm``, ``rf_lateral_mm``, ``rf_depth_mm``), each with a
+    ``description`` attribute; root attributes hold every ``ImagingSettings``
+    field (``None`` written as ``"auto"``), the PSF (``psf_*_mm``),
+    ``n_scatterers`` and ``extra_attrs``.
+
+    Parameters
+    ----------
+    image : imaging.Image
+    path : str or path-like
+        Output file (parent directories are created).
+    extra_attrs : mapping, optional
+        More root attributes (scalars or strings), e.g. the scene path or force.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    import h5py
+
+    psf = image.psf
+    attrs = dict(settings_attributes(image.settings))
+    attrs.update(
+        psf_wavelength_mm=psf.wavelength_mm,
+        psf_fwhm_axial_mm=psf.fwhm_axial_mm,
+        psf_fwhm_lateral_mm=psf.fwhm_lateral_mm,
+        psf_fwhm_elevation_mm=psf.fwhm_elevation_mm,
+        psf_resolution_cell_volume_mm3=psf.resolution_cell_volume_mm3,
+        n_scatterers=image.n_scatterers,
+    )
+    attrs.update(extra_attrs or {})
+    with _atomic_path(path, ".h5") as tmp:
+        with h5py.File(tmp, "w") as f:
+            for name, description in _ARRAYS.items():
+                dataset = f.create_dataset(name, data=getattr(image, name))
+                dataset.attrs["description"] = description
+            for key, value in attrs.items():
+                f.attrs[key] = value
+    return Path(path)
