@@ -1,0 +1,48 @@
+"""What scatters and where it moved: SCUS-style stratified scatterers.
+
+Pure NumPy/SciPy (never imports dolfinx). A grid of cubic cells, one unit tile
+of ``SamplesPerCell`` points per sampler reused in every cell, a per-cell
+rotation and N(0, 1) amplitudes from a counter-based stream keyed by
+(FixedSeed, cell index): nothing is stored per cell, so any zone of any grid is
+extracted exactly, coherently across frames, in memory set by the zone alone.
+
+Main entry points: :func:`extract` (reference configuration),
+:func:`deformed_frame` (thesis section 3.3, steps 2-5), :func:`write` /
+:func:`read` (RAW, PROJECTED, SPACE, NPZ, HDF5) and :func:`cell_counts`
+(thesis Table 4.7).
+"""
+
+from scatterers.analysis import CellCounts, cell_counts
+from scatterers.cells import cell_index, cells_per_axis, intersecting_cells, zone_contains
+from scatterers.deform import augmented_zone, deformed_frame, displace, probe_offset
+from scatterers.extraction import cell_scatterers, extract, iter_chunks
+from scatterers.io import MODES, read, read_space_header, read_zone, write
+from scatterers.model import Scatterers
+from scatterers.streams import resolve_seed
+from scatterers.tiles import cube_rotations, rotated_tiles, tile
+
+__all__ = [
+    "MODES",
+    "CellCounts",
+    "Scatterers",
+    "augmented_zone",
+    "cell_counts",
+    "cell_index",
+    "cell_scatterers",
+    "cells_per_axis",
+    "cube_rotations",
+    "deformed_frame",
+    "displace",
+    "extract",
+    "intersecting_cells",
+    "iter_chunks",
+    "probe_offset",
+    "read",
+    "read_space_header",
+    "read_zone",
+    "resolve_seed",
+    "rotated_tiles",
+    "tile",
+    "write",
+    "zone_contains",
+]

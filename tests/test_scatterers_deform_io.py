@@ -1,0 +1,416 @@
+"""Tests of scatterers/: deformation update, file formats, Table 4.7 counts, bad input."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import scatterers as sc
+from phantoms import AcquisitionZone, Grid, SceneError
+
+SEED = 19011998
+
+
+def thesis_grid(**kw) -> Grid:
+    return replace(Grid((25.0, 25.0, 25.0), 1.0, 27, "dart", SEED, True), **kw)
+
+
+def thesis_zone() -> AcquisitionZone:
+    return AcquisitionZone(12.0, 1.0, 15.0, (12.5, 25.0, 12.5), -90.0, (0.0, 0.0, 1.0))
+
+
+def key(s: sc.Scatterers) -> np.ndarray:
+    return s.cell_index * 1000 + s.sample_index
+
+
+def by_key(s: sc.Scatterers) -> sc.Scatterers:
+    return s.select(np.argsort(key(s), kind="stable"))
+
+
+def whole_block(grid: Grid) -> sc.Scatterers:
+    dx, dy, dz = grid.dimension_mm
+    return sc.extract(grid, AcquisitionZone(dz, dx, dy, (dx / 2, dy, dz / 2)))
+
+
+def compression(depth_mm: float, dims=(25.0, 25.0, 25.0)):
+    """Smooth analytic field: the top pushed down by ``depth_mm`` (u_y = -depth (y/Y)^2),
+    with lateral bulging u_x = 0.2 depth (x/X - 1/2) (y/Y), u_z likewise. Bound per axis:
+    (0.1 depth, depth, 0.1 depth) mm (analytic maxima over the block)."""
+    X, Y, Z = dims
+
+    def u(p):
+        p = np.asarray(p, float)
+        t = p[:, 1] / Y
+        return np.stack(
+            [
+                0.2 * depth_mm * (p[:, 0] / X - 0.5) * t,
+                -depth_mm * t**2,
+                0.2 * depth_mm * (p[:, 2] / Z - 0.5) * t,
+            ],
+            axis=1,
+        )
+
+    return u, np.array([0.1, 1.0, 0.1]) * depth_mm
+
+
+# --- displacement ------------------------------------------------------------------
+
+
+def test_rigid_field_moves_every_scatterer_by_the_vector():
+    # Analytic: p + v, bit for bit (one float addition per coordinate).
+    ref = sc.extract(thesis_grid(), thesis_zone())
+    v = np.array([0.25, -1.5, 0.125])
+    moved = sc.displace(ref, lambda p: np.broadcast_to(v, p.shape))
+    np.testing.assert_array_equal(moved.positions_mm, ref.positions_mm + v)
+    np.testing.assert_array_equal(moved.amplitudes, ref.amplitudes)
+    np.testing.assert_array_equal(key(moved), key(ref))
+
+
+def test_zero_field_changes_nothing():
+    # u = 0: the deformed frame is the reference extraction, bit for bit, same zone.
+    ref = sc.extract(thesis_grid(), thesis_zone())
+    frame, zone_def = sc.deformed_frame(thesis_grid(), thesis_zone(), np.zeros_like, 0.0)
+    assert zone_def == thesis_zone()
+    np.testing.assert_array_equal(by_key(frame).positions_mm, by_key(ref).positions_mm)
+    np.testing.assert_array_equal(by_key(frame).amplitudes, by_key(ref).amplitudes)
+
+
+def test_rigid_field_frame_equals_brute_force():
+    # The block translated by v (|v_y| = 2 mm down): the probe follows by |v| (.) d =
+    # (0, -2, 0) mm; the frame must be every displaced scatterer inside the moved zone
+    # and inside the block, by a scan of the whole block.
+    grid = thesis_grid()
+    v = np.array([0.3, -2.0, -0.4])
+
+    def weight(p):  # echogenicity varying in space: must be taken at the reference position
+        return 1.0 + p[:, 1]
+
+    frame, zone_def = sc.deformed_frame(
+        grid, thesis_zone(), lambda p: np.broadcast_to(v, p.shape), np.abs(v), weight
+    )
+    np.testing.assert_allclose(zone_def.position_mm, (12.5, 23.0, 12.5), atol=1e-12)
+    every = whole_block(grid)
+    moved = every.positions_mm + v
+    keep = zone_def.contains(moved) & np.all((moved >= 0) & (moved <= 25.0), axis=1)
+    np.testing.assert_array_equal(np.sort(key(frame)), np.sort(key(every)[keep]))
+    np.testing.assert_array_equal(
+        by_key(frame).positions_mm, moved[keep][np.argsort(key(every)[keep])]
+    )
+    weighted = every.amplitudes * weight(every.positions_mm)
+    np.testing.assert_array_equal(
+        by_key(frame).amplitudes, weighted[keep][np.argsort(key(every)[keep])]
+    )
+
+
+def test_scatterers_leaving_the_block_are_dropped():
+    # A zone hanging 3 mm over the z = 0 face and the tissue shifted 1 mm toward it:
+    # scatterers pushed to z < 0 are in the moved zone but out of the block: dropped.
+    grid = thesis_grid()
+    zone = AcquisitionZone(12.0, 1.0, 15.0, (12.5, 25.0, 3.0))
+    v = np.array([0.0, -0.5, -1.0])
+    frame, zone_def = sc.deformed_frame(
+        grid, zone, lambda p: np.broadcast_to(v, p.shape), np.abs(v)
+    )
+    every = whole_block(grid)
+    moved = every.positions_mm + v
+    in_zone = zone_def.contains(moved)
+    in_block = np.all((moved >= 0) & (moved <= 25.0), axis=1)
+    assert (in_zone & ~in_block).sum() > 100  # 1 mm x 1 mm x 15 mm x 27 / mm^3 ~ 405
+    np.testing.assert_array_equal(np.sort(key(frame)), np.sort(key(every)[in_zone & in_block]))
+    assert frame.positions_mm[:, 2].min() >= 0.0
+
+
+def test_compression_frame_equals_brute_force_and_gains_scatterers():
+    # A non-uniform field: the augmented zone (step 2) must not miss any scatterer
+    # that lands in the deformed zone (steps 3-5); checked against the whole block.
+    grid = thesis_grid()
+    u, umax = compression(4.5)
+    frame, zone_def = sc.deformed_frame(grid, thesis_zone(), u, umax)
+    # step 4, thesis equation: p_def = p_ref + |u(p_ref)| (.) d, u_y(top) = -4.5 mm.
+    np.testing.assert_allclose(zone_def.position_mm, (12.5, 20.5, 12.5), atol=1e-12)
+    every = whole_block(grid)
+    moved = every.positions_mm + u(every.positions_mm)
+    keep = zone_def.contains(moved) & np.all((moved >= 0) & (moved <= 25.0), axis=1)
+    np.testing.assert_array_equal(np.sort(key(frame)), np.sort(key(every)[keep]))
+    # Compression packs more tissue into the zone (thesis Table 4.7: 4858 -> 5109 at 4.5 mm).
+    ref = sc.extract(grid, thesis_zone())
+    assert len(frame) > len(ref) * 1.03
+
+
+@pytest.mark.parametrize("probe_shift", ["thesis", "norm"])
+def test_tilted_probe_frame_equals_brute_force(probe_shift):
+    # A probe tilted by 20 degrees (about z) and 10 degrees (about x) at 0.5 mm cells:
+    # the margins |R|^T umax must still cover every scatterer that lands in the zone.
+    grid = thesis_grid(cell_dim_mm=0.5, samples_per_cell=8)
+    zone = AcquisitionZone(8.0, 1.5, 10.0, (12.5, 25.0, 12.5), -90.0, (0.0, 0.0, 1.0))
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.from_euler("zx", [20.0, 10.0], degrees=True) * Rotation.from_matrix(
+        zone.rotation
+    )
+    vec = turn.as_rotvec()
+    zone = replace(
+        zone,
+        angle_deg=float(np.rad2deg(np.linalg.norm(vec))),
+        axis=tuple(vec / np.linalg.norm(vec)),
+    )
+    u, umax = compression(3.0)
+    frame, zone_def = sc.deformed_frame(grid, zone, u, umax, probe_shift=probe_shift)
+    shift = np.asarray(zone_def.position_mm) - zone.position_mm
+    np.testing.assert_allclose(
+        shift, sc.probe_offset(u(np.array([zone.position_mm])), zone.depth_direction, probe_shift)
+    )
+    every = whole_block(grid)
+    moved = every.positions_mm + u(every.positions_mm)
+    keep = zone_def.contains(moved) & np.all((moved >= 0) & (moved <= 25.0), axis=1)
+    assert keep.sum() > 1000
+    np.testing.assert_array_equal(np.sort(key(frame)), np.sort(key(every)[keep]))
+
+
+def test_too_small_bound_is_detected_and_widened():
+    # Passing half the true bound: the frame is recomputed with a wider zone, same result.
+    grid = thesis_grid()
+    u, umax = compression(3.0)
+    right, _ = sc.deformed_frame(grid, thesis_zone(), u, umax)
+    low, _ = sc.deformed_frame(grid, thesis_zone(), u, umax / 4)
+    np.testing.assert_array_equal(np.sort(key(low)), np.sort(key(right)))
+
+
+def test_probe_offset_rules():
+    # Thesis: |u| (.) d element-wise; "norm": ||u|| d. Equal for d along a world axis.
+    u = np.array([0.3, -2.5, 0.4])
+    d = np.array([0.0, -1.0, 0.0])
+    np.testing.assert_allclose(sc.probe_offset(u, d, "thesis"), [0.0, -2.5, 0.0])
+    np.testing.assert_allclose(sc.probe_offset(u, d, "norm"), [0.0, -np.linalg.norm(u), 0.0])
+    tilt = np.array([0.6, -0.8, 0.0])
+    np.testing.assert_allclose(sc.probe_offset(u, tilt, "thesis"), [0.18, -2.0, 0.0])
+
+
+def test_augmented_zone_margin_in_local_axes():
+    # |R|^T umax: for the thesis zone (depth = -y, elevation = +x, lateral = +z) the
+    # margins are (lateral, elevation, depth) = (umax_z, umax_x, umax_y).
+    aug = sc.augmented_zone(thesis_zone(), (0.1, 2.0, 0.3))
+    assert aug.width_mm == pytest.approx(12.6) and aug.height_mm == pytest.approx(1.2)
+    assert aug.depth_mm == pytest.approx(19.0)
+    np.testing.assert_allclose(aug.position_mm, (12.5, 27.0, 12.5), atol=1e-12)
+
+
+def test_nan_displacement():
+    ref = sc.extract(thesis_grid(), thesis_zone())
+
+    def holes(p):
+        out = np.zeros_like(p)
+        out[p[:, 1] < 12.0] = np.nan  # e.g. the mesh does not reach below y = 12
+        return out
+
+    with pytest.raises(ValueError, match="NaN or inf at .* points"):
+        sc.displace(ref, holes)
+    dropped = sc.displace(ref, holes, nan_policy="drop")
+    assert len(dropped) == int((ref.positions_mm[:, 1] >= 12.0).sum())
+    frame, _ = sc.deformed_frame(thesis_grid(), thesis_zone(), holes, 0.0)
+    assert len(frame) == len(dropped)
+    with pytest.raises(ValueError, match="nan_policy='drop'"):
+        sc.deformed_frame(thesis_grid(), thesis_zone(), holes, 0.0, nan_policy="raise")
+    with pytest.raises(ValueError, match="probe position"):
+        sc.deformed_frame(thesis_grid(), thesis_zone(), lambda p: np.full_like(p, np.nan), 0.0)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [lambda p: np.zeros(len(p)), lambda p: np.zeros((len(p), 2)), lambda p: np.zeros((3,))],
+)
+def test_displacement_with_wrong_shape(bad):
+    ref = sc.extract(thesis_grid(), thesis_zone())
+    with pytest.raises(ValueError, match=r"displacement_at must map \(N, 3\)"):
+        sc.displace(ref, bad)
+    with pytest.raises(ValueError, match=r"displacement_at must map \(N, 3\)"):
+        sc.deformed_frame(thesis_grid(), thesis_zone(), bad, 1.0)
+
+
+def test_bad_bound_and_weight():
+    with pytest.raises(ValueError, match="max_abs_displacement_mm"):
+        sc.deformed_frame(thesis_grid(), thesis_zone(), np.zeros_like, -1.0)
+    with pytest.raises(ValueError, match="max_abs_displacement_mm"):
+        sc.deformed_frame(thesis_grid(), thesis_zone(), np.zeros_like, (1.0, 2.0))
+    with pytest.raises(ValueError, match=r"weight must map"):
+        sc.extract(thesis_grid(), thesis_zone(), weight=lambda p: np.ones((len(p), 1)))
+    with pytest.raises(ValueError, match="weight returned a non-finite"):
+        sc.extract(thesis_grid(), thesis_zone(), weight=lambda p: np.full(len(p), np.nan))
+
+
+# --- grid settings ------------------------------------------------------------------
+
+
+def test_cell_dim_not_dividing_dimension_is_refused():
+    with pytest.raises(
+        SceneError, match=r"Grid.CellDim.*does not divide Dimension.x.*never rounded"
+    ):
+        sc.extract(thesis_grid(cell_dim_mm=0.3), thesis_zone())
+    # dividing within 1e-9: accepted (0.1 mm cells on 25 mm: 250 cells)
+    assert sc.cells_per_axis(thesis_grid(cell_dim_mm=0.1)) == (250, 250, 250)
+
+
+@pytest.mark.parametrize("samples", [0, -3, 2.5])
+def test_samples_per_cell_below_one_is_refused(samples):
+    with pytest.raises(SceneError, match="Grid.SamplesPerCell"):
+        sc.extract(thesis_grid(samples_per_cell=samples), thesis_zone())
+
+
+def test_unknown_sampler_and_bad_sizes():
+    with pytest.raises(SceneError, match="Grid.Sampler.*dart"):
+        sc.tile("DT", 27, SEED)
+    with pytest.raises(SceneError, match="Grid.CellDim"):
+        sc.cells_per_axis(thesis_grid(cell_dim_mm=0.0))
+    with pytest.raises(SceneError, match=r"Grid.Dimension.y"):
+        sc.cells_per_axis(thesis_grid(dimension_mm=(25.0, -1.0, 25.0)))
+
+
+def test_zone_with_no_volume_is_refused():
+    with pytest.raises(SceneError, match="AcquisitionZone.Dimension.Height"):
+        sc.extract(thesis_grid(), replace(thesis_zone(), height_mm=0.0))
+
+
+def test_float_samples_per_cell_is_accepted():
+    # 27.0 from a JSON number: same scatterers as 27.
+    a = sc.extract(thesis_grid(samples_per_cell=27.0), thesis_zone())
+    b = sc.extract(thesis_grid(), thesis_zone())
+    np.testing.assert_array_equal(a.amplitudes, b.amplitudes)
+
+
+def test_zone_wholly_outside_is_refused():
+    far = thesis_zone().moved((0.0, 40.0, 0.0))  # 40 mm above the block
+    with pytest.raises(SceneError, match="AcquisitionZone.Position.*wholly outside"):
+        sc.extract(thesis_grid(), far)
+    # beside the block (40 mm along +z): refused as well
+    with pytest.raises(SceneError, match="wholly outside"):
+        sc.extract(thesis_grid(), thesis_zone().moved((0.0, 0.0, 40.0)))
+
+
+# --- files -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def frame():
+    grid = thesis_grid()
+    return grid, thesis_zone(), sc.extract(grid, thesis_zone(), weight=lambda p: 1 + p[:, 0])
+
+
+def test_raw_file(tmp_path, frame):
+    grid, zone, s = frame
+    path = sc.write(tmp_path / "s.txt", s, zone, "RAW")
+    first = path.read_text().splitlines()[0].split()
+    assert len(first) == 4  # no header: lateral elevation depth amplitude
+    np.testing.assert_allclose(
+        [float(v) for v in first], [*s.in_probe_frame(zone)[0], s.amplitudes[0]]
+    )
+    back = sc.read(path, zone=zone)
+    np.testing.assert_allclose(back.positions_mm, s.positions_mm, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(back.amplitudes, s.amplitudes)
+    assert np.all(back.cell_index == -1)
+
+
+def test_projected_file(tmp_path, frame):
+    grid, zone, s = frame
+    path = sc.write(tmp_path / "s.txt", s, zone, "PROJECTED")
+    lines = path.read_text().splitlines()
+    assert lines[0] == "p" and len(lines) == len(s) + 1
+    probe = s.in_probe_frame(zone)
+    row = [float(v) for v in lines[1].split()]  # depth elevation lateral amplitude
+    np.testing.assert_allclose(row, [probe[0, 2], probe[0, 1], probe[0, 0], s.amplitudes[0]])
+    back = sc.read(path, zone=zone)
+    np.testing.assert_allclose(back.positions_mm, s.positions_mm, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="pass zone="):
+        sc.read(path)
+
+
+def test_space_file(tmp_path, frame):
+    grid, zone, s = frame
+    path = sc.write(tmp_path / "s.txt", s, zone, "SPACE", grid_dimension_mm=grid.dimension_mm)
+    lines = path.read_text().splitlines()
+    assert lines[0] == "s" and lines[1] == "25 25 25" and len(lines) == len(s) + 10
+    dims, corners = sc.read_space_header(path)
+    np.testing.assert_array_equal(dims, [25, 25, 25])
+    np.testing.assert_array_equal(corners, zone.corners_mm())
+    back = sc.read(path)  # world coordinates written with 17 digits: exact
+    np.testing.assert_array_equal(back.positions_mm, s.positions_mm)
+    np.testing.assert_array_equal(back.amplitudes, s.amplitudes)
+
+
+@pytest.mark.parametrize("name", ["s.npz", "s.h5"])
+def test_binary_files_keep_everything(tmp_path, frame, name):
+    grid, zone, s = frame
+    mode = "NPZ" if name.endswith("npz") else "HDF5"
+    path = sc.write(tmp_path / name, s, zone, mode)
+    back = sc.read(path)
+    for field in ("positions_mm", "amplitudes", "cell_index", "sample_index"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(s, field))
+    assert sc.read_zone(path) == zone
+
+
+def test_writes_are_atomic(tmp_path, frame):
+    grid, zone, s = frame
+    target = tmp_path / "s.txt"
+    target.write_text("old\n")
+    with pytest.raises(ValueError, match="grid_dimension_mm"):
+        sc.write(target, s, zone, "SPACE")  # refused before anything is written
+    assert target.read_text() == "old\n"
+
+    class Boom(sc.Scatterers):
+        def in_probe_frame(self, zone):
+            raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError):
+        sc.write(
+            target, Boom(s.positions_mm, s.amplitudes, s.cell_index, s.sample_index), zone, "RAW"
+        )
+    assert target.read_text() == "old\n"
+    assert os.listdir(tmp_path) == ["s.txt"]  # no temporary left behind
+    with pytest.raises(ValueError, match="OutFile.Mode"):
+        sc.write(target, s, zone, "VTK")
+
+
+def test_empty_frame_round_trip(tmp_path):
+    zone = thesis_zone()
+    for mode in ("RAW", "SPACE", "NPZ"):
+        path = sc.write(
+            tmp_path / f"e.{mode.lower()}",
+            sc.Scatterers.empty(),
+            zone,
+            mode,
+            grid_dimension_mm=(25, 25, 25),
+        )
+        assert len(sc.read(path, mode=mode, zone=zone)) == 0
+
+
+# --- Table 4.7 ---------------------------------------------------------------------
+
+
+def test_cell_counts_of_the_thesis_zone(frame):
+    grid, zone, s = frame
+    probe = s.in_probe_frame(zone)
+    full = sc.cell_counts(probe, zone, bins="full")
+    # 11 full columns x 15 rows hold exactly 27 (model), 2 x 15 half cells at the border.
+    assert int((full.counts == 27).sum()) == 11 * 15
+    assert (full.mean, full.std) == (27.0, 0.0)
+    everything = sc.cell_counts(probe, zone)
+    assert everything.total == len(s) and everything.counts.sum() == len(s)
+    # zone-aligned bins: 12 x 15 whole bins, each overlapping two half cells.
+    aligned = sc.cell_counts(probe, zone, align="zone")
+    assert aligned.counts.shape == (12, 15) and aligned.total == len(s)
+    assert aligned.mean == pytest.approx(len(s) / 180)
+    with pytest.raises(ValueError, match="bins must be"):
+        sc.cell_counts(probe, zone, bins="border")
+
+
+def test_cell_counts_after_compression_are_no_longer_uniform():
+    # Thesis Table 4.7, 4.5 mm: full cells 28.54 +- 3.33 (homogeneous FEM). Our analytic
+    # field is not the FEM one, so only the qualitative effect is checked: more than 27 on
+    # average (compression) and a spread of at least one scatterer.
+    grid = thesis_grid()
+    u, umax = compression(4.5)
+    s, zone_def = sc.deformed_frame(grid, thesis_zone(), u, umax)
+    counts = sc.cell_counts(s.in_probe_frame(zone_def), zone_def, bins="full")
+    assert counts.mean > 27.5 and counts.std > 1.0
