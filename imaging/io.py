@@ -7,14 +7,13 @@ h5py are imported only when a writer is called.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 
 from imaging.bmode import Image
 from imaging.psf import settings_attributes
+from phantoms.atomic import atomic_path
 
 _ARRAYS = {
     "rf": "RF signal on the RF grid (depth x lateral), arbitrary units",
@@ -25,22 +24,6 @@ _ARRAYS = {
     "rf_lateral_mm": "RF grid, lateral, mm",
     "rf_depth_mm": "RF grid, depth, mm",
 }
-
-
-@contextlib.contextmanager
-def _atomic_path(path: str | os.PathLike, suffix: str) -> Iterator[str]:
-    """Yield a temporary path next to ``path``; move it onto ``path`` on success."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
-    os.close(fd)
-    try:
-        yield tmp
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def save_png(image: Image, path: str | os.PathLike, title: str | None = None,
@@ -79,7 +62,7 @@ def save_png(image: Image, path: str | os.PathLike, title: str | None = None,
     if title:
         ax.set_title(title)
     fig.colorbar(im, ax=ax, label="Amplitude (dB)")
-    with _atomic_path(path, ".png") as tmp:
+    with atomic_path(path, ".png") as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)
     return Path(path)
 
@@ -120,7 +103,7 @@ def save_hdf5(image: Image, path: str | os.PathLike,
         n_scatterers=image.n_scatterers,
     )
     attrs.update(extra_attrs or {})
-    with _atomic_path(path, ".h5") as tmp:
+    with atomic_path(path, ".h5") as tmp:
         with h5py.File(tmp, "w") as f:
             for name, description in _ARRAYS.items():
                 dataset = f.create_dataset(name, data=getattr(image, name))

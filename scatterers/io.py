@@ -26,16 +26,14 @@ over the target (``os.replace``): a reader never sees a half-written file.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
+from phantoms.atomic import atomic_path
 from phantoms.zone import AcquisitionZone
 from scatterers.model import Scatterers
 
@@ -44,21 +42,6 @@ BINARY_MODES = ("NPZ", "HDF5")
 MODES = TEXT_MODES + BINARY_MODES
 BINARY_FORMAT = "sonofem-scatterers-1"
 _SPACE_HEADER_LINES = 10
-
-
-@contextlib.contextmanager
-def _atomic(path: Path):
-    """Yield a temporary path next to ``path``; rename it over ``path`` on success."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def _mode(mode: str | None, path: Path) -> str:
@@ -124,7 +107,7 @@ def write(
             "cell_index": scatterers.cell_index,
             "sample_index": scatterers.sample_index,
         }
-        with _atomic(path) as tmp:
+        with atomic_path(path) as tmp:
             if mode == "NPZ":
                 with open(tmp, "wb") as f:
                     np.savez(f, **arrays, zone=_zone_json(zone), format=BINARY_FORMAT)
@@ -149,7 +132,7 @@ def write(
         columns = probe if mode == "RAW" else probe[:, ::-1]
         header = ["p"] if mode == "PROJECTED" else []
     table = np.column_stack([columns, scatterers.amplitudes])
-    with _atomic(path) as tmp:
+    with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             if header:
                 f.write("\n".join(header) + "\n")

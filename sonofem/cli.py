@@ -153,7 +153,7 @@ def _cmd_scatterers(args) -> int:
     path = Path(args.output or scene.outfile.name)
     if path.exists() and not args.force:
         raise SceneError(f"{path} exists: choose another -o file or pass --force", "-o")
-    scatterers.write(scat, path, mode=mode, zone=scene.zone, grid=scene.grid)
+    scatterers.write(path, scat, scene.zone, mode, grid_dimension_mm=scene.grid.dimension_mm)
     print(f"{len(scat)} scatterers -> {path} ({mode})")
     return 0
 

@@ -14,6 +14,7 @@ import tempfile
 from pathlib import Path
 
 from phantoms import SceneError
+from phantoms.atomic import _umask, atomic_path  # noqa: F401  (re-exported for sonofem writers)
 
 
 @contextlib.contextmanager
@@ -45,6 +46,7 @@ def staged_directory(outdir, *, force: bool = False):
     try:
         parent.mkdir(parents=True, exist_ok=True)
         stage = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.partial-", dir=parent))
+        os.chmod(stage, 0o777 & ~_umask())  # mkdtemp makes 0700 folders
     except OSError as exc:
         raise SceneError(f"cannot write into {parent}: {exc.strerror}", "-o") from None
     try:
@@ -58,22 +60,4 @@ def staged_directory(outdir, *, force: bool = False):
             os.replace(stage, outdir)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
-        raise
-
-
-def atomic_path(path) -> contextlib.AbstractContextManager[Path]:
-    """Context manager yielding a temporary name beside ``path``, renamed on success."""
-    return _atomic_path(Path(path))
-
-
-@contextlib.contextmanager
-def _atomic_path(path: Path):
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
         raise
