@@ -74,3 +74,112 @@ def scatterer_extent_mm(frame, component_mask) -> tuple[float, float]:
     if d.size == 0:
         return float("nan"), float("nan")
     return float(d.min()), float(d.max())
+
+
+def dark_extent_mm(
+    image, contrast_db: float = 8.0, depth_range_mm=None, **kwargs
+) -> tuple[float, float]:
+    """Depth range (mm) of a dark (hypoechoic) object on the image's central columns.
+
+    The mirror of :func:`bright_extent_mm`: rows whose depth profile lies more than
+    ``contrast_db`` below the median of the profile (a Value-3 tumour in Value-20
+    tissue is ``20 log10(20/3) = 16.5`` dB darker).
+
+    Parameters
+    ----------
+    image : imaging.Image
+    contrast_db : float
+        Level below the median at which the edge is taken, dB.
+    depth_range_mm : (float, float), optional
+        Only rows in this depth range are searched (e.g. to skip a dark fat layer
+        under the skin), mm; the median is still that of the whole profile.
+    **kwargs
+        Passed to :func:`depth_profile_db`.
+
+    Returns
+    -------
+    (float, float)
+        Top and bottom edges, mm; NaN when nothing is that dark.
+    """
+    depth, profile = depth_profile_db(image, **kwargs)
+    dark = profile < np.median(profile) - contrast_db
+    if depth_range_mm is not None:
+        lo, hi = depth_range_mm
+        dark &= (depth >= lo) & (depth <= hi)
+    below = np.flatnonzero(dark)
+    if below.size == 0:
+        return float("nan"), float("nan")
+    return float(depth[below[0]]), float(depth[below[-1]])
+
+
+def band_mean_db(image, top_mm: float, bottom_mm: float, **kwargs) -> float:
+    """Mean of the depth profile (dB) between two depths, mm.
+
+    Parameters
+    ----------
+    image : imaging.Image
+    top_mm, bottom_mm : float
+        Depth range below the probe face, mm.
+    **kwargs
+        Passed to :func:`depth_profile_db`.
+
+    Returns
+    -------
+    float
+        ``10 log10`` of the mean envelope intensity in the band, dB.
+    """
+    depth, profile = depth_profile_db(image, **kwargs)
+    rows = (depth >= top_mm) & (depth <= bottom_mm)
+    if not rows.any():
+        raise ValueError(f"no image rows between {top_mm} and {bottom_mm} mm depth")
+    return float(10 * np.log10(np.mean(10 ** (profile[rows] / 10))))
+
+
+def reference_positions_mm(grid, scat) -> np.ndarray:
+    """Where each scatterer was born: its reference-configuration position, world mm.
+
+    Rebuilt from the scatterers' identities ``(cell_index, sample_index)`` with
+    :func:`scatterers.cell_scatterers` (bit-identical to the extraction).
+
+    Parameters
+    ----------
+    grid : phantoms.Grid
+        The grid the scatterers came from.
+    scat : scatterers.Scatterers
+        Reference or displaced scatterers with known identities.
+
+    Returns
+    -------
+    (N, 3) ndarray of float
+        Reference positions, mm.
+    """
+    import scatterers
+
+    cells = np.asarray(scat.cell_index, np.int64)
+    if np.any(cells < 0):
+        raise ValueError("scatterers without identities (cell_index -1) have no known origin")
+    if cells.size == 0:
+        return np.empty((0, 3))
+    _, ny, nz = scatterers.cells_per_axis(grid)
+    unique, inverse = np.unique(cells, return_inverse=True)
+    ijk = np.stack([unique // (ny * nz), (unique // nz) % ny, unique % nz], axis=1)
+    born = scatterers.cell_scatterers(grid, ijk).positions_mm
+    born = born.reshape(len(unique), -1, 3)
+    return born[inverse, np.asarray(scat.sample_index, np.intp)]
+
+
+def born_in(frame, name: str) -> np.ndarray:
+    """(N,) bool: which of the frame's scatterers were born in the object ``name``.
+
+    Parameters
+    ----------
+    frame : sonofem.pipeline.Frame
+    name : str
+        ``Name`` of a phantom object (``inclusion``, ``tumour``, ...).
+    """
+    objects = frame.scene.phantom.objects
+    names = [o.name for o in objects]
+    if name not in names:
+        raise ValueError(f"no phantom object named {name!r}; the scene has {names}")
+    born = reference_positions_mm(frame.scene.grid, frame.scatterers)
+    return frame.scene.phantom.component(born) == names.index(name)

@@ -1,0 +1,144 @@
+"""Accuracy against cost of the deformation model on the thesis Table 4.1 homogeneous scene.
+
+Probe pushed 2.5 mm; error = |u - u_ref| at 1040 points filling the acquisition zone
+(13 lateral x 5 elevation x 16 depth), against the converged P2 reference in
+tests/data/fem_reference_thesis.npz (benchmarks/bench_fem_reference.py). Each
+configuration runs in a fresh process (peak memory = its max RSS); the wall time
+is the median over repeats of mesh + assembly + factorisation + solve + gather
+(JIT already cached). Writes docs/bench-fem.md.
+
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_fem.py [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = ROOT / "tests" / "data" / "fem_reference_thesis.npz"
+DOC = ROOT / "docs" / "bench-fem.md"
+SCENE = ROOT / "examples" / "thesis_homogeneous.json"
+CONFIGS = [
+    (element, preset, True)
+    for element in ("P1", "P2", "TH")
+    for preset in ("fast", "balanced", "accurate")
+] + [("P2", "balanced", False)]
+
+WORKER = r"""
+import json, resource, sys, time, warnings
+from dataclasses import replace
+import numpy as np
+import fem, phantoms
+element, preset, symmetry, repeats = sys.argv[1], sys.argv[2], sys.argv[3] == "1", int(sys.argv[4])
+scene = phantoms.load_scene(sys.argv[5])
+scene = replace(scene, fem=replace(scene.fem, element=element, preset=preset, symmetry=symmetry))
+points = np.load(sys.argv[6])["homogeneous_points_mm"]
+times = []
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")  # P1 locking warning: that is what is measured
+    fem.solve(scene, depth_mm=2.5)  # JIT warm-up
+    for _ in range(repeats):
+        start = time.perf_counter()
+        d = fem.solve(scene, depth_mm=2.5)
+        times.append(time.perf_counter() - start)
+big = np.random.default_rng(0).uniform(0, 25, (1_000_000, 3))
+evals = []
+for _ in range(5):
+    start = time.perf_counter()
+    d.displacement_at(big)
+    evals.append(time.perf_counter() - start)
+start = time.perf_counter()
+sweep = [d.scaled(f / 2.5).reaction_force_n for f in np.linspace(0.5, 4.5, 9)]
+sweep_s = time.perf_counter() - start
+print(json.dumps({
+    "dofs": d.dofs, "times": times, "force": d.reaction_force_n,
+    "u": d.displacement_at(points).tolist(), "timings": d.timings,
+    "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    "eval_1m_s": float(np.median(evals)), "sweep_s": sweep_s, "min_jacobian": d.min_jacobian,
+}))
+"""
+
+
+def machine() -> str:
+    cpu = "unknown"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+    import dolfinx
+
+    return (f"{os.cpu_count()} cores (`nproc` = {os.cpu_count()}), {cpu}; Python "
+            f"{platform.python_version()}, dolfinx {dolfinx.__version__}")
+
+
+def run(element, preset, symmetry, repeats):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    out = subprocess.run(
+        [sys.executable, "-c", WORKER, element, preset, "1" if symmetry else "0", str(repeats),
+         str(SCENE), str(REFERENCE)],
+        capture_output=True, text=True, env=env, check=True, cwd=ROOT,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    ref = np.load(REFERENCE)
+    u_ref, f_ref = ref["homogeneous_displacement_mm"], float(ref["homogeneous_force_n"])
+    from fem import presets
+
+    header = ("| element | preset (h_min / h_max / g mm) | model | dofs | wall time s | "
+              "peak memory MB | max error um | RMS error um | force N (error) | "
+              "1M-point eval s |")
+    rows = [header, "|" + "---|" * 10]
+    print(header, flush=True)
+    for element, preset, symmetry in CONFIGS:
+        start = time.perf_counter()
+        r = run(element, preset, symmetry, args.repeats)
+        err = np.linalg.norm(np.asarray(r["u"]) - u_ref, axis=1) * 1e3
+        s = presets.PRESETS[preset].sizes
+        row = (f"| {element} | {preset} ({s.h_min_mm:g} / {s.h_max_mm:g} / {s.growth:g}) | "
+               f"{'quarter' if symmetry else 'full'} | {r['dofs']:,} | "
+               f"{np.median(r['times']):.2f} | {r['maxrss_mb']:.0f} | {err.max():.0f} | "
+               f"{np.sqrt(np.mean(err**2)):.0f} | {r['force']:.4f} "
+               f"({100 * (r['force'] / f_ref - 1):+.1f}%) | {r['eval_1m_s']:.2f} |")
+        rows.append(row)
+        print(row, f"  [{time.perf_counter() - start:.0f} s, steps {r['timings']}]", flush=True)
+    text = "\n".join([
+        "# Benchmark: fem (deformation model)",
+        "",
+        "Thesis Table 4.1 homogeneous scene (25 mm cube, E = 50 kPa, nu = 0.49, 12 x 1 mm",
+        "footprint, frictionless), probe pushed 2.5 mm. Error: |u - u_ref| at 1040 points",
+        "filling the acquisition zone, against P2 on the quarter model with h_min 0.2 mm",
+        f"({int(ref['homogeneous_dofs']):,} dofs, reference force {f_ref:.4f} N), itself within "
+        f"{1e3 * float(ref['homogeneous_convergence_mm']):.0f} um of the next coarser level",
+        "(`benchmarks/bench_fem_reference.py`). Wall time: median of "
+        f"{args.repeats} runs of `fem.solve` (mesh, assembly, MUMPS factorisation, solve,",
+        "gather), JIT cached, one process; peak memory: max RSS of that process.",
+        "1M-point eval: `Deformation.displacement_at` on 10^6 random points (median of 5).",
+        "",
+        f"Machine: {machine()}.",
+        "",
+        "Command: `PYTHONPATH=. .venv/bin/python benchmarks/bench_fem.py"
+        f" --repeats {args.repeats}`",
+        "",
+        *rows,
+        "",
+    ])
+    DOC.write_text(text)
+    print(f"wrote {DOC}")
+
+
+if __name__ == "__main__":
+    main()

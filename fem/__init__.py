@@ -1,0 +1,30 @@
+"""How the tissue deforms: dolfinx linear elasticity of the block under the probe.
+
+``Volume`` (graded, material-tagged tetrahedral mesh), ``Probe`` (footprint on the
+top face) and ``FEM`` (boundary conditions, element, solver) follow the thesis's
+Figure 3.2; :func:`solve` does all three for a scene and returns a
+:class:`Deformation`, whose ``displacement_at`` needs no dolfinx.
+"""
+
+from fem import presets
+from fem.api import build, detect_symmetry, solve
+from fem.deformation import Deformation, FemSolverError, LinearRangeWarning
+from fem.model import FEM
+from fem.presets import MeshSizes, Preset
+from fem.probe import Probe
+from fem.volume import Volume
+
+__all__ = [
+    "FEM",
+    "Deformation",
+    "FemSolverError",
+    "LinearRangeWarning",
+    "MeshSizes",
+    "Preset",
+    "Probe",
+    "Volume",
+    "build",
+    "detect_symmetry",
+    "presets",
+    "solve",
+]

@@ -1,0 +1,105 @@
+"""One-call deformation of a scene: :func:`solve`."""
+
+from __future__ import annotations
+
+import numpy as np
+from mpi4py import MPI
+
+from fem import presets
+from fem.deformation import Deformation
+from fem.model import FEM
+from fem.probe import Probe
+from fem.volume import Volume
+from phantoms.errors import SceneError
+from phantoms.scene import Scene
+
+_TOL_MM = 1e-9
+
+
+def detect_symmetry(scene: Scene, probe: Probe) -> tuple[bool, bool]:
+    """Whether the scene is mirror-symmetric about the probe's x and z planes.
+
+    A plane ``x = c`` (or ``z = c``) through the footprint centre is a symmetry of
+    the problem when the block is centred on it and every object is symmetric about
+    it on its own (centred on it, or a slab).
+
+    Returns
+    -------
+    (2,) tuple of bool
+        Symmetry about the x plane and about the z plane.
+    """
+    dim = scene.grid.dimension_mm
+    out = []
+    for axis in (0, 2):
+        c = probe.centre_mm[axis]
+        ok = abs(2 * c - dim[axis]) < _TOL_MM
+        for obj in scene.phantom.objects:
+            if obj.shape != "ThickPlane" and abs(obj.position_mm[axis] - c) > _TOL_MM:
+                ok = False
+        out.append(ok)
+    return tuple(out)
+
+
+def build(scene: Scene, *, comm=MPI.COMM_WORLD, **overrides) -> FEM:
+    """The :class:`fem.FEM` model of a scene (mesh built, system assembled, not solved).
+
+    Parameters
+    ----------
+    scene : phantoms.Scene
+        Grid, zone, phantom and ``scene.fem`` settings.
+    comm : MPI communicator
+    **overrides
+        Fields of :class:`phantoms.FemSettings` to replace (``element``, ...).
+    """
+    from dataclasses import replace
+
+    settings = replace(scene.fem, **overrides) if overrides else scene.fem
+    r = presets.resolve(settings)
+    probe = Probe.from_zone(scene.zone, scene.grid, r.footprint_mm)
+    symmetry = detect_symmetry(scene, probe) if r.symmetry else (False, False)
+    volume = Volume(scene.grid, scene.phantom, probe, r.sizes, symmetry=symmetry, comm=comm)
+    return FEM(volume, element=r.element, contact=r.contact, solver=r.solver)
+
+
+def solve(scene: Scene, *, depth_mm=None, force_n=None, comm=MPI.COMM_WORLD) -> Deformation:
+    """Deform a scene's block by its probe.
+
+    Parameters
+    ----------
+    scene : phantoms.Scene
+        Uses ``scene.fem`` for the element, mesh and solver, and
+        ``scene.indentation_mm`` / ``scene.force_n`` unless overridden.
+    depth_mm : float, optional
+        Indentation in mm (overrides the scene).
+    force_n : float, optional
+        Push force in N (overrides the scene); the model is solved at unit depth and
+        scaled.
+    comm : MPI communicator
+        Every rank must call; every rank gets the same :class:`Deformation`.
+
+    Returns
+    -------
+    Deformation
+
+    Raises
+    ------
+    phantoms.SceneError
+        For bad settings, a probe off the top face, materials the element cannot
+        take, a depth beyond the block or a failed solve.
+    """
+    if depth_mm is not None and force_n is not None:
+        raise SceneError("give either depth_mm or force_n, not both", "Indentation")
+    if depth_mm is None and force_n is None:
+        depth_mm, force_n = scene.indentation_mm, scene.force_n
+        if depth_mm is not None and force_n is not None:
+            force_n = None  # the indentation wins, as documented in the scene format
+    if depth_mm is None and force_n is None:
+        raise SceneError("the scene asks for no deformation: set Indentation (mm) or Force (N)",
+                         "Indentation")
+    model = build(scene, comm=comm)
+    try:
+        if depth_mm is not None:
+            return model.solve(float(depth_mm))
+        return model.solve_force(float(np.asarray(force_n)))
+    finally:
+        model.release()  # the model is not reused: free the factorisation now

@@ -1,0 +1,112 @@
+"""On-disk cache of precomputed probe responses (HDF5), keyed by what they depend on.
+
+The key is the sha256 of a canonical JSON description of everything the arrays
+depend on (mesh axes, material of every cell, element, contact, bottom condition,
+footprints, region, dolfinx version, format version): any change gives a new key,
+hence a new file, so a stale file is never read for a changed scene. Files are
+written atomically (:func:`phantoms.atomic.atomic_path`): a crash never leaves a
+half-written entry under a valid name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from phantoms.atomic import atomic_path
+
+FORMAT_VERSION = 1
+"""Bumped whenever the stored layout or the meaning of an array changes."""
+
+ENV_VAR = "SONOFEM_CACHE_DIR"
+"""Environment variable overriding the cache folder."""
+
+
+def cache_dir(folder=None) -> Path:
+    """The cache folder: ``folder``, else ``$SONOFEM_CACHE_DIR``, else ``~/.cache/sonofem``."""
+    if folder is not None:
+        return Path(folder)
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return Path(env)
+    return Path.home() / ".cache" / "sonofem"
+
+
+def _canonical(value):
+    """JSON-able form of ``value``; arrays become their dtype, shape and sha256."""
+    if isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        return {"dtype": a.dtype.str, "shape": list(a.shape),
+                "sha256": hashlib.sha256(a.tobytes()).hexdigest()}
+    if isinstance(value, dict):
+        return {str(k): _canonical(v) for k, v in sorted(value.items())}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value).hex()  # exact, no decimal rounding
+    if isinstance(value, (np.integer, int, bool, str)) or value is None:
+        return value.item() if isinstance(value, np.generic) else value
+    raise TypeError(f"cannot hash a {type(value).__name__} into a cache key")
+
+
+def cache_key(description: dict) -> str:
+    """sha256 hex digest of a description (dict of str to scalars, lists or arrays)."""
+    payload = {"format": FORMAT_VERSION, **description}
+    text = json.dumps(_canonical(payload), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def entry_path(key: str, folder=None, prefix: str = "probe_response") -> Path:
+    """File of the cache entry ``key``."""
+    return cache_dir(folder) / f"{prefix}_{key}.h5"
+
+
+def save(path, key: str, arrays: dict, attrs: dict) -> Path:
+    """Write ``arrays`` (name -> ndarray) and scalar ``attrs`` to HDF5, atomically.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    import h5py
+
+    path = Path(path)
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        h5.attrs["key"] = key
+        h5.attrs["format"] = FORMAT_VERSION
+        for name, value in attrs.items():
+            h5.attrs[name] = value
+        for name, value in arrays.items():
+            h5.create_dataset(name, data=np.asarray(value))
+    return path
+
+
+def load(path, key: str):
+    """Read an entry written by :func:`save`, or None when absent or not for ``key``.
+
+    A file whose stored key differs from ``key`` (renamed, corrupted, or an older
+    format) is ignored, never used.
+
+    Returns
+    -------
+    (arrays, attrs) : tuple of dict, or None
+    """
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        with h5py.File(path, "r") as h5:
+            if h5.attrs.get("key") != key or int(h5.attrs.get("format", -1)) != FORMAT_VERSION:
+                return None
+            arrays = {name: h5[name][()] for name in h5.keys()}
+            attrs = {name: h5.attrs[name] for name in h5.attrs.keys()}
+    except OSError:  # truncated or not HDF5: treat as a miss, it will be rewritten
+        return None
+    return arrays, attrs

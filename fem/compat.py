@@ -1,0 +1,125 @@
+"""Every dolfinx call that differs between 0.5.2 (Debian 12) and 0.9.0 (Debian 13).
+
+Nothing else in :mod:`fem` branches on the dolfinx version. The branches use
+feature tests, not version numbers:
+
+* ``hasattr(dolfinx.fem, "functionspace")`` -- 0.7+ spaces and basix.ufl elements;
+* ``hasattr(u.x, "petsc_vec")`` -- 0.8+ PETSc vector of a Function;
+* ``hasattr(dolfinx.geometry, "bb_tree")`` -- 0.7+ point search (used by tests only).
+"""
+
+from __future__ import annotations
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc  # 0.9 does not load it with dolfinx.fem
+import dolfinx.geometry
+import dolfinx.io
+import dolfinx.mesh
+import numpy as np
+import ufl
+
+NEW_SPACES = hasattr(dolfinx.fem, "functionspace")
+"""True for dolfinx >= 0.7 (``fem.functionspace`` and basix.ufl elements)."""
+
+petsc = dolfinx.fem.petsc
+"""The ``dolfinx.fem.petsc`` module (assembly into PETSc objects)."""
+
+
+def _coordinate_domain():
+    """The ufl domain of a straight-sided tetrahedral mesh in 3D."""
+    if NEW_SPACES:
+        import basix.ufl
+
+        return ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
+    return ufl.Mesh(ufl.VectorElement("Lagrange", ufl.tetrahedron, 1))
+
+
+def create_tet_mesh(comm, cells, points_mm):
+    """Build a distributed tetrahedral mesh from explicit cells.
+
+    Parameters
+    ----------
+    comm : MPI communicator
+    cells : (C, 4) ndarray of int64
+        Vertex indices of each tetrahedron (may be empty on all ranks but one).
+    points_mm : (P, 3) ndarray of float
+        Vertex coordinates in mm.
+
+    Returns
+    -------
+    dolfinx.mesh.Mesh
+    """
+    cells = np.ascontiguousarray(cells, dtype=np.int64).reshape(-1, 4)
+    points_mm = np.ascontiguousarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    return dolfinx.mesh.create_mesh(comm, cells, points_mm, _coordinate_domain())
+
+
+def vector_space(msh, degree: int):
+    """Continuous Lagrange vector space of ``degree`` with 3 components."""
+    if NEW_SPACES:
+        return dolfinx.fem.functionspace(msh, ("Lagrange", degree, (3,)))
+    return dolfinx.fem.VectorFunctionSpace(msh, ("Lagrange", degree))
+
+
+def dg0_space(msh):
+    """Piecewise-constant scalar space (one value per cell)."""
+    if NEW_SPACES:
+        return dolfinx.fem.functionspace(msh, ("DG", 0))
+    return dolfinx.fem.FunctionSpace(msh, ("DG", 0))
+
+
+def taylor_hood_space(msh):
+    """Mixed Taylor-Hood space: P2 vector displacement x P1 pressure."""
+    if NEW_SPACES:
+        import basix.ufl
+
+        cell = msh.basix_cell()
+        mixed = basix.ufl.mixed_element(
+            [
+                basix.ufl.element("Lagrange", cell, 2, shape=(3,)),
+                basix.ufl.element("Lagrange", cell, 1),
+            ]
+        )
+        return dolfinx.fem.functionspace(msh, mixed)
+    cell = msh.ufl_cell()
+    mixed = ufl.MixedElement(
+        [ufl.VectorElement("Lagrange", cell, 2), ufl.FiniteElement("Lagrange", cell, 1)]
+    )
+    return dolfinx.fem.FunctionSpace(msh, mixed)
+
+
+def petsc_vec(u):
+    """The PETSc vector behind a ``dolfinx.fem.Function`` (shares memory)."""
+    if hasattr(u.x, "petsc_vec"):
+        return u.x.petsc_vec
+    return u.vector
+
+
+def write_meshtags(xdmf, tags, msh) -> None:
+    """Write cell tags to an open ``XDMFFile`` (0.9 also needs the geometry)."""
+    if NEW_SPACES:
+        xdmf.write_meshtags(tags, msh.geometry)
+    else:
+        xdmf.write_meshtags(tags)
+
+
+def colliding_cells(msh, points_mm) -> np.ndarray:
+    """(N,) int32: one local cell containing each point, -1 where none (generic tree search).
+
+    Slow (a Python loop over points); used to cross-check the structured evaluator.
+    """
+    points_mm = np.ascontiguousarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    if hasattr(dolfinx.geometry, "bb_tree"):
+        tree = dolfinx.geometry.bb_tree(msh, msh.topology.dim)
+        candidates = dolfinx.geometry.compute_collisions_points(tree, points_mm)
+    else:
+        tree = dolfinx.geometry.BoundingBoxTree(msh, msh.topology.dim)
+        candidates = dolfinx.geometry.compute_collisions(tree, points_mm)
+    colliding = dolfinx.geometry.compute_colliding_cells(msh, candidates, points_mm)
+    out = np.full(len(points_mm), -1, dtype=np.int32)
+    for i in range(len(points_mm)):
+        links = colliding.links(i)
+        if len(links):
+            out[i] = links[0]
+    return out

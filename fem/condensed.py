@@ -1,0 +1,508 @@
+"""Real-time deformation: a precomputed probe response, exact within the discrete model.
+
+The stiffness ``K`` is factorised once with only the bottom clamped. With ``B``
+the unit vectors of the top-surface degrees of freedom that any allowed footprint
+can touch (the normal component for frictionless contact, all three for bonded),
+the precomputation keeps ``Z = K^-1 B`` on a region of the value lattice (where
+the acquisition zone can reach) and the compliance ``G = B^T K^-1 B``. A contact
+patch ``S`` pushed ``d`` mm is then the small dense solve ``G_SS f = d_S``
+(Cholesky), the superposition ``u = Z[:, S] f`` and the force ``F = -sum f_y``:
+the same displacement and force as a full solve with ``u_S = d_S`` prescribed
+(Lagrange multipliers ``f``), to round-off. A depth sequence on one footprint is
+one patch solve scaled (linear model).
+
+The precomputation is cached on disk (:mod:`fem.cache`), keyed by everything it
+depends on; :class:`PatchDeformation` has the interface of :class:`fem.Deformation`
+that the pipeline uses (``displacement_at``, ``max_abs_displacement_mm``,
+``reaction_force_n``, ``depth_mm``, ``scaled``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import linalg
+
+from fem import cache, presets
+from fem.lattice import TensorField
+from fem.model import ELEMENT_DEGREE, check_depth
+from fem.probe import Probe
+from phantoms.errors import SceneError
+from phantoms.scene import Scene
+
+_TOL_MM = 1e-7
+
+MARGIN_PER_MM_DEPTH = (0.6, 1.3, 0.2)
+"""Region margin per mm of the deepest indentation along (lateral, depth, elevation).
+
+The scatterer update grows the zone by the largest displacement along each axis
+(plus up to 25 % when it meets more): at most the depth itself along the probe
+axis; in the thesis scene (P2, nu = 0.49) 0.12 per mm of depth along elevation
+and 0.17-0.54 laterally (the larger values from the free side face next to an
+off-centre footprint, which the block clips). A field that needs more than the
+region raises rather than being cut.
+"""
+
+
+@dataclass(frozen=True, eq=False)
+class UnitPatch:
+    """The response to one footprint pushed 1 mm (before scaling to a depth).
+
+    Attributes
+    ----------
+    centre_mm : (3,) tuple of float
+        Footprint centre, world mm (y = top face).
+    forces_n : (s,) ndarray
+        Nodal forces on the patch's top dofs for 1 mm, N (the Lagrange multipliers).
+    patch : slice or ndarray of int
+        The patch's columns among the response's top dofs.
+    field : TensorField
+        Displacement per mm of depth (mm/mm) on the lateral slab of the region.
+    stiffness_n_per_mm : float
+        Push force per mm of depth, N/mm.
+    max_abs_unit_mm : (3,) ndarray
+        Largest nodal |u_x|, |u_y|, |u_z| on the slab per mm of depth.
+    element : str
+    dofs : int
+    timings : dict of str to float
+        ``patch_solve_s`` (Cholesky of ``G_SS``), ``superpose_s`` (``Z[:, S] f``).
+    """
+
+    centre_mm: tuple
+    forces_n: np.ndarray
+    patch: object
+    field: TensorField
+    stiffness_n_per_mm: float
+    max_abs_unit_mm: np.ndarray
+    element: str
+    dofs: int
+    timings: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class PatchDeformation:
+    """The block's displacement for one footprint at one depth (condensed model).
+
+    Attributes
+    ----------
+    unit : UnitPatch
+    depth_mm : float
+        Indentation along world -y, mm.
+    """
+
+    unit: UnitPatch
+    depth_mm: float
+
+    @property
+    def reaction_force_n(self) -> float:
+        """Force the probe needs for this depth, N."""
+        return self.unit.stiffness_n_per_mm * self.depth_mm
+
+    @property
+    def max_abs_displacement_mm(self) -> np.ndarray:
+        """(3,) bound on |u_x|, |u_y|, |u_z| where the zone can reach, mm.
+
+        The nodal maximum on the slab plus 10 % for the P2 interpolant's overshoot.
+        """
+        return 1.1 * self.unit.max_abs_unit_mm * abs(self.depth_mm)
+
+    @property
+    def element(self) -> str:
+        """``P1`` or ``P2``."""
+        return self.unit.element
+
+    @property
+    def dofs(self) -> int:
+        """Unknowns of the underlying full model."""
+        return self.unit.dofs
+
+    @property
+    def timings(self) -> dict:
+        """Seconds of the patch solve and the superposition."""
+        return dict(self.unit.timings)
+
+    def displacement_at(self, points_mm) -> np.ndarray:
+        """Displacement at reference points.
+
+        Parameters
+        ----------
+        points_mm : (N, 3) array_like
+            World coordinates in mm.
+
+        Returns
+        -------
+        (N, 3) ndarray of float
+            Displacement in mm; NaN outside the block.
+
+        Raises
+        ------
+        ValueError
+            For a point inside the block but outside the precomputed region (the
+            field there is unknown, never guessed).
+        """
+        p = np.asarray(points_mm, float).reshape(-1, 3)
+        u = self.unit.field.evaluate(p)
+        missing = np.isnan(u[:, 0])
+        if missing.any():
+            lo = np.array([a[0] for a in self.unit.field.axes_mm]) - 1e-9
+            hi = np.array([a[-1] for a in self.unit.field.axes_mm]) + 1e-9
+            bad = missing & (p >= 0).all(1) & (p <= self.block_mm).all(1)
+            if bad.any():
+                raise ValueError(
+                    f"{int(bad.sum())} points, e.g. {p[bad][0].tolist()} mm, lie in the block "
+                    f"but outside the precomputed region {lo.tolist()}-{hi.tolist()} mm at "
+                    f"{self.depth_mm:g} mm depth; precompute the ProbeResponse with a larger "
+                    "max_depth_mm"
+                )
+        u *= self.depth_mm
+        return u
+
+    @property
+    def block_mm(self) -> np.ndarray:
+        """(3,) upper corner of the block, mm (the lower one is the origin)."""
+        return self.unit.field.block_mm
+
+    def scaled(self, factor: float) -> PatchDeformation:
+        """The same footprint at ``factor`` times this depth (no new solve)."""
+        return PatchDeformation(self.unit, self.depth_mm * float(factor))
+
+
+class _SlabField(TensorField):
+    """A TensorField on part of the block that remembers the whole block's size."""
+
+    def __init__(self, axes_mm, degree, values, block_mm):
+        super().__init__(axes_mm, degree, values)
+        self.block_mm = np.asarray(block_mm, float)
+
+
+def _region_boxes(axes_mm, lo_mm, hi_mm) -> np.ndarray:
+    """(3, 2) first box and one past the last box covering ``[lo_mm, hi_mm]`` per axis."""
+    out = []
+    for a, lo, hi in zip(axes_mm, lo_mm, hi_mm, strict=True):
+        k0 = int(np.clip(np.searchsorted(a, lo + 1e-9, side="right") - 1, 0, len(a) - 2))
+        k1 = int(np.clip(np.searchsorted(a, hi - 1e-9, side="left"), k0 + 1, len(a) - 1))
+        out.append((k0, k1))
+    return np.array(out, dtype=np.int64)
+
+
+def zone_region_mm(scene: Scene, centres_mm, max_depth_mm: float, lateral_axis: int):
+    """(2, 3) world box the zone's scatterers can come from, for every centre and depth.
+
+    The zone at every footprint centre, moved down by ``max_depth_mm`` and grown by
+    :data:`MARGIN_PER_MM_DEPTH` times ``max_depth_mm``, clipped to the block.
+    """
+    zone = scene.zone
+    top = float(scene.grid.dimension_mm[1])
+    corners = []
+    for x, z in centres_mm:
+        offset = np.array([x, top, z]) - np.asarray(zone.position_mm, float)
+        corners.append(zone.moved(offset).corners_mm())
+    corners = np.concatenate(corners)
+    lo, hi = corners.min(0), corners.max(0)
+    lat_m, depth_m, elev_m = (f * max_depth_mm for f in MARGIN_PER_MM_DEPTH)
+    margin = np.zeros(3)
+    margin[lateral_axis], margin[1], margin[2 - lateral_axis] = lat_m, depth_m, elev_m
+    lo = lo - margin - np.array([0.0, max_depth_mm, 0.0])
+    hi = hi + margin
+    dim = np.asarray(scene.grid.dimension_mm, float)
+    return np.array([np.clip(lo, 0, dim), np.clip(hi, 0, dim)])
+
+
+class ProbeResponse:
+    """The condensed response of a scene's block to its probe at many positions.
+
+    Build it with :meth:`for_scene`; query with :meth:`deformation` (or
+    :meth:`unit_patch` for a depth sequence).
+
+    Attributes
+    ----------
+    key : str
+        sha256 of everything the arrays depend on (the cache key).
+    from_cache : bool
+        Whether the arrays were read from the disk cache (no factorisation).
+    cache_path : pathlib.Path or None
+    axes_mm : tuple of 3 ndarray
+        The mesh's node coordinates (with the footprint band).
+    element, contact : str
+    lateral_axis : int
+    footprint_mm : (2,) tuple of float
+        (width, elevation) of the footprint, mm.
+    top_coords_mm : (m, 3) ndarray
+        Position of each condensed top dof.
+    top_components : (m,) ndarray of int
+        Its displacement component (1 = y only, for frictionless contact).
+    compliance : (m, m) ndarray
+        ``G``, mm/N.
+    region_boxes : (3, 2) ndarray of int
+        Box ranges of the region where ``Z`` is kept.
+    max_depth_mm : float
+        Deepest indentation the region was sized for.
+    timings : dict of str to float
+        Precompute (or cache read) seconds.
+    """
+
+    def __init__(self, arrays: dict, attrs: dict, *, key: str, from_cache: bool, cache_path=None):
+        self.key, self.from_cache, self.cache_path = key, from_cache, cache_path
+        self.axes_mm = tuple(np.asarray(arrays[f"axis_{i}"], float) for i in range(3))
+        self.top_coords_mm = np.asarray(arrays["top_coords_mm"], float)
+        self.top_components = np.asarray(arrays["top_components"], np.int64)
+        self.compliance = np.asarray(arrays["compliance"], float)
+        self.region_boxes = np.asarray(arrays["region_boxes"], np.int64)
+        self._z = np.asarray(arrays["region_response"], float)
+        self.block_mm = np.asarray(arrays["block_mm"], float)
+        self.element = str(attrs["element"])
+        self.contact = str(attrs["contact"])
+        self.lateral_axis = int(attrs["lateral_axis"])
+        self.footprint_mm = (float(attrs["width_mm"]), float(attrs["elevation_mm"]))
+        self.max_depth_mm = float(attrs["max_depth_mm"])
+        self.dofs = int(attrs["dofs"])
+        self.degree = ELEMENT_DEGREE[self.element]
+        self.timings = {k: float(attrs[k]) for k in attrs if k.endswith("_s")}
+        self._region_axes = [a[b0 : b1 + 1] for a, (b0, b1) in zip(self.axes_mm,
+                                                                   self.region_boxes, strict=True)]
+        top_box = np.asarray(arrays["top_box_mm"], float)
+        self.top_box_mm = top_box
+
+    # -- construction ---------------------------------------------------------------------
+
+    @classmethod
+    def for_scene(cls, scene: Scene, centres_mm, *, max_depth_mm: float, sizes=None,
+                  cache_dir=None, use_cache: bool = True) -> ProbeResponse:
+        """Precompute (or read from the cache) the response for footprints at ``centres_mm``.
+
+        Parameters
+        ----------
+        scene : Scene
+            Grid, phantom, zone (its size and pose; its position is the default
+            footprint) and ``scene.fem`` (element P1/P2, contact, preset sizes).
+        centres_mm : sequence of (2,) float
+            Footprint centres (x, z) on the top face, world mm. Every later query must
+            lie on the resulting mesh's nodes inside the union of these footprints.
+        max_depth_mm : float
+            Deepest indentation to serve, mm (sizes the region kept).
+        sizes : fem.MeshSizes, optional
+            Default: the scene's preset (and resolution).
+        cache_dir : path, optional
+            Default :func:`fem.cache.cache_dir`.
+        use_cache : bool
+            False: always recompute (and do not write).
+
+        Raises
+        ------
+        phantoms.SceneError
+            For element TH, a footprint off the top face, a bad depth.
+        """
+        from fem.condensed_build import FootprintSet, cell_materials, footprint_axes
+
+        resolved = presets.resolve(scene.fem)
+        if resolved.element not in ("P1", "P2"):
+            raise SceneError(f"the real-time response supports elements P1 and P2, not "
+                             f"{resolved.element!r}; set FEM.Element to \"P2\"", "FEM.Element")
+        check_depth(max_depth_mm, scene.grid.dimension_mm[1], "max_depth_mm")
+        sizes = sizes or resolved.sizes
+        zone_probe = Probe.from_zone(scene.zone, scene.grid, resolved.footprint_mm)
+        lat = zone_probe.lateral_axis
+        centres = tuple((float(x), float(z)) for x, z in np.asarray(centres_mm, float).reshape(-1, 2))
+        if not centres:
+            raise SceneError("give at least one footprint centre (x, z) in mm", "positions_mm")
+        fps = FootprintSet(centres, zone_probe.width_mm, zone_probe.elevation_mm, lat)
+        axes = footprint_axes(scene.grid, scene.phantom, fps, sizes)
+        top = float(scene.grid.dimension_mm[1])
+        top_box = fps.bounds_mm(top)
+        region = zone_region_mm(scene, centres, float(max_depth_mm), lat)
+        boxes = _region_boxes(axes, region[0], region[1])
+        import dolfinx
+
+        description = {
+            "what": "ProbeResponse", "axes": [np.asarray(a) for a in axes],
+            "materials": cell_materials(axes, scene.phantom), "element": resolved.element,
+            "contact": resolved.contact, "bottom": "clamped", "lateral_axis": lat,
+            "footprint": [fps.width_mm, fps.elevation_mm], "centres": np.asarray(centres),
+            "top_box": top_box, "region_boxes": boxes, "max_depth_mm": float(max_depth_mm),
+            "dolfinx": dolfinx.__version__,
+        }
+        key = cache.cache_key(description)
+        path = cache.entry_path(key, cache_dir)
+        if use_cache:
+            start = time.perf_counter()
+            hit = cache.load(path, key)
+            if hit is not None:
+                arrays, attrs = hit
+                attrs = dict(attrs, read_s=time.perf_counter() - start)
+                return cls(arrays, attrs, key=key, from_cache=True, cache_path=path)
+        arrays, attrs = _precompute(scene, fps, axes, sizes, resolved, top_box, boxes)
+        attrs["max_depth_mm"] = float(max_depth_mm)
+        if use_cache:
+            start = time.perf_counter()
+            cache.save(path, key, arrays, attrs)
+            attrs["write_s"] = time.perf_counter() - start
+        return cls(arrays, attrs, key=key, from_cache=False, cache_path=path if use_cache else None)
+
+    # -- queries --------------------------------------------------------------------------
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the condensed arrays (``Z`` and ``G``)."""
+        return int(self._z.nbytes + self.compliance.nbytes)
+
+    def _patch_columns(self, centre_xz_mm):
+        x, z = (float(v) for v in centre_xz_mm)
+        top = float(self.block_mm[1])
+        probe = Probe((x, top, z), *self.footprint_mm, self.lateral_axis)
+        lo, hi = probe.bounds_mm()
+        for axis, name in ((0, "x"), (2, "z")):
+            if lo[axis] < self.top_box_mm[0, axis] - _TOL_MM or \
+                    hi[axis] > self.top_box_mm[1, axis] + _TOL_MM:
+                raise SceneError(
+                    f"footprint at (x, z) = ({x:g}, {z:g}) mm spans {name} = [{lo[axis]:g}, "
+                    f"{hi[axis]:g}] mm, outside the precomputed surface {name} = "
+                    f"[{self.top_box_mm[0, axis]:g}, {self.top_box_mm[1, axis]:g}] mm; include "
+                    "this position when building the ProbeResponse", "positions_mm")
+            a = self.axes_mm[axis]
+            for edge in (lo[axis], hi[axis]):
+                if np.abs(a - edge).min() > _TOL_MM:
+                    raise SceneError(
+                        f"footprint at (x, z) = ({x:g}, {z:g}) mm has an edge at {name} = "
+                        f"{edge:g} mm, which is not a mesh node: the patch would not be exact; "
+                        "use positions on the step of the precomputed path", "positions_mm")
+        c = self.top_coords_mm
+        inside = np.flatnonzero(
+            (c[:, 0] >= lo[0] - _TOL_MM) & (c[:, 0] <= hi[0] + _TOL_MM)
+            & (c[:, 2] >= lo[2] - _TOL_MM) & (c[:, 2] <= hi[2] + _TOL_MM)
+        )
+        if len(inside) and np.array_equal(inside, np.arange(inside[0], inside[-1] + 1)):
+            return probe, slice(int(inside[0]), int(inside[-1]) + 1)
+        return probe, inside
+
+    def _slab(self, probe: Probe, margin_mm: float):
+        """Box range of the region along the lateral axis covering the zone +- margin."""
+        lat = self.lateral_axis
+        c = probe.centre_mm[lat]
+        half = probe.width_mm / 2.0 + margin_mm  # the zone is as wide as ``probe``
+        a = self._region_axes[lat]
+        k0 = int(np.clip(np.searchsorted(a, c - half + 1e-9, "right") - 1, 0, len(a) - 2))
+        k1 = int(np.clip(np.searchsorted(a, c + half - 1e-9, "left"), k0 + 1, len(a) - 1))
+        return k0, k1
+
+    def _superpose(self, forces, cols, k0, k1):
+        """(n_lat, ..., 3) lattice values ``Z[:, S] f`` on region boxes ``k0:k1`` laterally."""
+        d = self.degree
+        if isinstance(cols, slice):
+            block = self._z[d * k0 : d * k1 + 1, cols, :]
+        else:
+            block = self._z[d * k0 : d * k1 + 1][:, cols, :]
+        values = np.matmul(forces, block)  # (n_lat, rest)
+        lat = self.lateral_axis
+        shape = [d * (len(a) - 1) + 1 for a in self._region_axes]
+        others = [s for i, s in enumerate(shape) if i != lat]
+        return np.moveaxis(values.reshape(values.shape[0], *others, 3), 0, lat)
+
+    def unit_patch(self, centre_xz_mm, zone_width_mm: float | None = None) -> UnitPatch:
+        """The response to the footprint centred at ``centre_xz_mm`` (x, z) pushed 1 mm.
+
+        Parameters
+        ----------
+        centre_xz_mm : (2,) float
+            Footprint centre on the top face, world mm.
+        zone_width_mm : float, optional
+            Lateral width of the acquisition zone (default: the footprint's width).
+
+        Raises
+        ------
+        phantoms.SceneError
+            When the footprint leaves the precomputed surface or its edges are not
+            mesh nodes.
+        """
+        timings = {}
+        start = time.perf_counter()
+        probe, cols = self._patch_columns(centre_xz_mm)
+        comps = self.top_components[cols]
+        prescribed = np.where(comps == 1, -1.0, 0.0)  # unit depth along -y; bonded: no slip
+        factor = linalg.cho_factor(self.compliance[cols][:, cols], check_finite=False)
+        forces = linalg.cho_solve(factor, prescribed, check_finite=False)
+        timings["patch_solve_s"] = time.perf_counter() - start
+        start = time.perf_counter()
+        if zone_width_mm is not None and zone_width_mm > probe.width_mm:
+            probe = Probe(probe.centre_mm, float(zone_width_mm), probe.elevation_mm,
+                          probe.lateral_axis)
+        # the slab must hold the zone grown by the bound the scatterer update will use
+        # (1.1 x nodal max, up to 1.25 x more when exceeded) at the deepest depth
+        margin = MARGIN_PER_MM_DEPTH[0] * self.max_depth_mm
+        for _attempt in range(3):
+            k0, k1 = self._slab(probe, margin)
+            values = self._superpose(forces, cols, k0, k1)
+            umax = np.abs(values.reshape(-1, 3)).max(axis=0)
+            needed = 1.4 * umax[self.lateral_axis] * self.max_depth_mm
+            if needed <= margin:
+                break
+            margin = needed
+        axes = list(self._region_axes)
+        axes[self.lateral_axis] = axes[self.lateral_axis][k0 : k1 + 1]
+        slab = _SlabField(axes, self.degree, values, self.block_mm)
+        timings["superpose_s"] = time.perf_counter() - start
+        return UnitPatch(
+            centre_mm=tuple(float(v) for v in probe.centre_mm), forces_n=forces, patch=cols,
+            field=slab, stiffness_n_per_mm=float(-forces[comps == 1].sum()),
+            max_abs_unit_mm=umax, element=self.element, dofs=self.dofs, timings=timings,
+        )
+
+    def deformation(self, centre_xz_mm, depth_mm: float, **kwargs) -> PatchDeformation:
+        """The footprint at ``centre_xz_mm`` (x, z, mm) pushed ``depth_mm`` (mm) in.
+
+        Raises
+        ------
+        phantoms.SceneError
+            For a depth < 0 or beyond ``max_depth_mm``, or a footprint the response
+            does not cover (see :meth:`unit_patch`).
+        """
+        self.check_depth(depth_mm)
+        return PatchDeformation(self.unit_patch(centre_xz_mm, **kwargs), float(depth_mm))
+
+    def check_depth(self, depth_mm: float) -> None:
+        """Raise :class:`phantoms.SceneError` unless ``0 <= depth_mm <= max_depth_mm``."""
+        check_depth(depth_mm, float(self.block_mm[1]))
+        if depth_mm > self.max_depth_mm + 1e-12:
+            raise SceneError(
+                f"depth {depth_mm:g} mm exceeds the {self.max_depth_mm:g} mm the probe response "
+                "was precomputed for; rebuild it with a larger max_depth_mm", "Indentation")
+
+
+def _precompute(scene, fps, axes, sizes, resolved, top_box, boxes):
+    """Arrays and attributes of a new response (the dolfinx part)."""
+    from fem.condensed_build import FixedAxesVolume, compute_columns
+
+    start = time.perf_counter()
+    top = float(scene.grid.dimension_mm[1])
+    volume = FixedAxesVolume(scene.grid, scene.phantom, fps.union_probe(scene.grid), sizes, axes)
+    lat, elev = fps.lateral_axis, 2 - fps.lateral_axis
+    components = (1,) if resolved.contact == "frictionless" else (0, 1, 2)
+
+    def top_dofs(coords):
+        on = np.flatnonzero(
+            (np.abs(coords[:, 1] - top) < 1e-9)
+            & (coords[:, 0] >= top_box[0, 0] - _TOL_MM) & (coords[:, 0] <= top_box[1, 0] + _TOL_MM)
+            & (coords[:, 2] >= top_box[0, 2] - _TOL_MM) & (coords[:, 2] <= top_box[1, 2] + _TOL_MM)
+        )
+        order = np.lexsort((coords[on, elev], coords[on, lat]))  # lateral-major
+        nodes = on[order]
+        return (3 * nodes[:, None] + np.asarray(components)).ravel()
+
+    columns, top_values, top_coords = compute_columns(volume, resolved.element, top_dofs, boxes,
+                                                      lat)
+    arrays = {
+        **{f"axis_{i}": a for i, a in enumerate(axes)},
+        "top_coords_mm": top_coords, "top_components": top_values % 3,
+        "compliance": columns.compliance, "region_response": columns.region_response,
+        "region_boxes": boxes, "top_box_mm": top_box,
+        "block_mm": np.asarray(scene.grid.dimension_mm, float),
+    }
+    attrs = {
+        "element": resolved.element, "contact": resolved.contact, "lateral_axis": lat,
+        "width_mm": fps.width_mm, "elevation_mm": fps.elevation_mm, "dofs": columns.dofs,
+        "mesh_s": volume.timings["mesh_s"], **columns.timings,
+        "precompute_s": time.perf_counter() - start,
+    }
+    return arrays, attrs
+

@@ -1,0 +1,317 @@
+"""The offline part of the condensed probe response: mesh, factorisation, columns.
+
+A sliding probe needs mesh nodes on the footprint's edges at every allowed
+position, so :func:`footprint_axes` replaces the graded nodes under the union of
+the footprints by a band through every footprint edge (equal steps no larger
+than ``h_min_mm`` in between). :func:`compute_columns` factorises the stiffness
+with only the bottom clamped (MUMPS, own options prefix) and solves it for a unit
+force at every top-surface degree of freedom the footprints can touch, keeping
+the solution rows on the top surface (the compliance ``G``) and on a region of the
+value lattice (``Z``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+
+import dolfinx.fem
+import dolfinx.mesh
+import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from fem import compat
+from fem.lattice import TensorField, kuhn_tetrahedra
+from fem.model import ELEMENT_DEGREE, displacement_form
+from fem.presets import MeshSizes
+from fem.probe import Probe
+from fem.volume import Volume, build_axes
+from phantoms.errors import SceneError
+from phantoms.phantom import Phantom
+from phantoms.scene import Grid
+
+_TOL_MM = 1e-7
+_prefix_counter = itertools.count()
+
+FACTORISATIONS = {"count": 0}
+"""Number of stiffness factorisations done in this process (tests check cache hits)."""
+
+
+@dataclass(frozen=True)
+class FootprintSet:
+    """The probe footprints a precomputed response must serve.
+
+    Attributes
+    ----------
+    centres_mm : tuple of (2,) tuples of float
+        Footprint centres on the top face as (x, z), world mm.
+    width_mm, elevation_mm : float
+        Footprint size along the lateral axis and the other horizontal axis, mm.
+    lateral_axis : int
+        World axis of the lateral direction (0 or 2).
+    """
+
+    centres_mm: tuple
+    width_mm: float
+    elevation_mm: float
+    lateral_axis: int = 2
+
+    def probe(self, centre_xz_mm, top_mm: float) -> Probe:
+        """The :class:`fem.Probe` at ``centre_xz_mm`` (x, z) on the face ``y = top_mm``."""
+        x, z = (float(v) for v in centre_xz_mm)
+        return Probe((x, float(top_mm), z), self.width_mm, self.elevation_mm, self.lateral_axis)
+
+    def bounds_mm(self, top_mm: float) -> np.ndarray:
+        """(2, 3) corners of the box enclosing every footprint, world mm."""
+        corners = np.concatenate([self.probe(c, top_mm).bounds_mm() for c in self.centres_mm])
+        return np.array([corners.min(0), corners.max(0)])
+
+    def edges_mm(self, axis: int, top_mm: float) -> np.ndarray:
+        """Sorted distinct footprint edge coordinates along world ``axis`` (0 or 2), mm."""
+        ends = np.concatenate([self.probe(c, top_mm).bounds_mm()[:, axis] for c in self.centres_mm])
+        ends = np.sort(ends)
+        keep = np.concatenate([[True], np.diff(ends) > _TOL_MM])
+        return ends[keep]
+
+    def union_probe(self, grid: Grid) -> Probe:
+        """A probe whose footprint covers every footprint (checked on the top face)."""
+        top = float(grid.dimension_mm[1])
+        lo, hi = self.bounds_mm(top)
+        lat, elev = self.lateral_axis, 2 - self.lateral_axis
+        centre = 0.5 * (lo + hi)
+        probe = Probe((float(centre[0]), top, float(centre[2])), float(hi[lat] - lo[lat]),
+                      float(hi[elev] - lo[elev]), lat)
+        for c in self.centres_mm:
+            self.probe(c, top).check(grid)
+        return probe
+
+
+def band_nodes(edges_mm, h_min_mm: float) -> np.ndarray:
+    """Nodes through every edge, each gap split into equal steps of at most ``h_min_mm``."""
+    edges = np.asarray(edges_mm, float)
+    out = [edges[:1]]
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        n = max(1, int(np.ceil((b - a) / h_min_mm - 1e-9)))
+        out.append(np.linspace(a, b, n + 1)[1:])
+    return np.concatenate(out)
+
+
+def footprint_axes(grid: Grid, phantom: Phantom, footprints: FootprintSet, sizes: MeshSizes):
+    """Node coordinates along x, y, z for a probe that may sit on any of ``footprints``.
+
+    The graded axes of :func:`fem.volume.build_axes` for the union of the footprints,
+    with the nodes inside the union replaced by :func:`band_nodes` through every
+    footprint edge, so each footprint's edges are mesh nodes.
+
+    Returns
+    -------
+    tuple of 3 ndarray
+        Increasing node coordinates in mm along x, y, z.
+    """
+    top = float(grid.dimension_mm[1])
+    axes = list(build_axes(grid, phantom, footprints.union_probe(grid), sizes))
+    for axis in (0, 2):
+        edges = footprints.edges_mm(axis, top)
+        band = band_nodes(edges, sizes.h_min_mm)
+        a = axes[axis]
+        outside = a[(a < edges[0] - _TOL_MM) | (a > edges[-1] + _TOL_MM)]
+        axes[axis] = np.unique(np.concatenate([outside, band]))
+    return tuple(axes)
+
+
+class FixedAxesVolume(Volume):
+    """A :class:`fem.Volume` on given node axes (same mesh for every probe position).
+
+    Parameters
+    ----------
+    grid, phantom, probe, sizes
+        As for :class:`fem.Volume`; ``probe`` is the footprint a full :class:`fem.FEM`
+        solve on this volume pushes.
+    axes_mm : tuple of 3 ndarray
+        Node coordinates along x, y, z (e.g. :func:`footprint_axes`).
+    comm : MPI communicator
+        Default ``MPI.COMM_SELF``: the condensation runs serially.
+    """
+
+    def __init__(self, grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes, axes_mm, *,
+                 comm=MPI.COMM_SELF):
+        start = time.perf_counter()
+        self.grid, self.phantom, self.probe, self.sizes = grid, phantom, probe, sizes
+        self.symmetry = (False, False)
+        self.symmetry_planes = {}
+        self.axes_mm = tuple(np.asarray(a, float) for a in axes_mm)
+        self.comm = comm
+        self.mesh = self._make_mesh(comm)
+        self._tag_cells()
+        self.timings = {"mesh_s": time.perf_counter() - start}
+
+
+def cell_materials(axes_mm, phantom: Phantom) -> np.ndarray:
+    """(C, 2) E (kPa) and nu at the midpoint of every Kuhn tetrahedron (pure NumPy).
+
+    The same values :class:`fem.Volume` puts in its DG0 functions, in the order of
+    :func:`fem.lattice.kuhn_tetrahedra`; used for the cache key.
+    """
+    points = np.stack(np.meshgrid(*axes_mm, indexing="ij"), -1).reshape(-1, 3)
+    cells = kuhn_tetrahedra(tuple(len(a) - 1 for a in axes_mm))
+    mid = points[cells].mean(axis=1)
+    return np.stack([phantom.youngs_modulus_kpa(mid), phantom.poisson_ratio(mid)], 1)
+
+
+def lattice_dofs(space, axes_mm, degree: int) -> np.ndarray:
+    """(L0, L1, L2) node index of every value-lattice point (serial, blocked space)."""
+    lattice_axes = TensorField.lattice_axes(axes_mm, degree)
+    shape = tuple(len(a) for a in lattice_axes)
+    coords = space.tabulate_dof_coordinates()
+    flat = np.zeros(len(coords), dtype=np.int64)
+    for i, a in enumerate(lattice_axes):
+        k = np.clip(np.searchsorted(a, coords[:, i] - 1e-7), 0, len(a) - 1)
+        if not np.allclose(a[k], coords[:, i], atol=1e-6):
+            raise RuntimeError("dof coordinates do not match the tensor lattice")
+        flat = flat * shape[i] + k
+    nodes = np.full(int(np.prod(shape)), -1, dtype=np.int64)
+    nodes[flat] = np.arange(len(coords))
+    if (nodes < 0).any():
+        raise RuntimeError("some lattice points have no degree of freedom")
+    return nodes.reshape(shape)
+
+
+@dataclass(frozen=True)
+class Columns:
+    """The condensed operators of one precomputation.
+
+    Attributes
+    ----------
+    compliance : (m, m) ndarray
+        ``G = B^T K^-1 B`` on the top dofs, mm/N.
+    region_response : (n_lat, m, n_rest) ndarray
+        ``Z``: displacement (mm per N) at the region's lattice values, lateral
+        lattice index first, then the top dof, then the other two lattice axes and
+        the component.
+    timings : dict of str to float
+        ``assemble_s``, ``factor_s``, ``columns_s``.
+    dofs : int
+    """
+
+    compliance: np.ndarray
+    region_response: np.ndarray
+    timings: dict
+    dofs: int
+
+
+def _bottom_clamped_matrix(volume: Volume, degree: int):
+    msh = volume.mesh
+    space = compat.vector_space(msh, degree)
+    u, v = ufl.TrialFunction(space), ufl.TestFunction(space)
+    a = dolfinx.fem.form(displacement_form(u, v, volume.youngs_modulus, volume.poisson_ratio))
+    fdim = msh.topology.dim - 1
+    msh.topology.create_connectivity(fdim, msh.topology.dim)
+    y0 = volume.bounds_mm[0, 1]
+    facets = dolfinx.mesh.locate_entities_boundary(msh, fdim, lambda x: np.abs(x[1] - y0) < 1e-9)
+    dofs = dolfinx.fem.locate_dofs_topological(space, fdim, facets)
+    zero = dolfinx.fem.Constant(msh, np.zeros(3, dtype=PETSc.ScalarType))
+    bc = dolfinx.fem.dirichletbc(zero, dofs, space)
+    A = compat.petsc.assemble_matrix(a, bcs=[bc])
+    A.assemble()
+    A.setOption(PETSc.Mat.Option.SPD, True)
+    return space, A
+
+
+def _factorise(A):
+    prefix = f"sonofem_condensed{next(_prefix_counter)}_"
+    opts = {"ksp_type": "preonly", "pc_type": "cholesky",
+            "pc_factor_mat_solver_type": "mumps", "mat_mumps_icntl_14": 80}
+    options = PETSc.Options()
+    for key, value in opts.items():
+        options[prefix + key] = value
+    ksp = PETSc.KSP().create(MPI.COMM_SELF)
+    ksp.setOptionsPrefix(prefix)
+    ksp.setOperators(A)
+    ksp.setFromOptions()
+    try:
+        ksp.setUp()
+    except PETSc.Error as exc:
+        raise SceneError(f"factorisation of the bottom-clamped stiffness failed ({exc}): "
+                         "check that E > 0 everywhere and nu < 0.5", "FEM") from None
+    finally:
+        for key in opts:
+            options.delValue(prefix + key)
+    FACTORISATIONS["count"] += 1
+    return ksp
+
+
+def compute_columns(volume: Volume, element: str, top_dofs_fn, region_boxes, lateral_axis: int,
+                    batch: int = 64) -> tuple[Columns, np.ndarray, np.ndarray]:
+    """Factorise the bottom-clamped stiffness and condense it (serial).
+
+    Parameters
+    ----------
+    volume : Volume
+        On ``MPI.COMM_SELF``.
+    element : str
+        ``P1`` or ``P2``.
+    top_dofs_fn : callable
+        ``(coords (M, 3) mm) -> (m,) int`` indices of the top dof *values*
+        ``3 * node + component`` into the coordinates' rows, in the order wanted.
+    region_boxes : (3, 2) array_like of int
+        First and last box index (inclusive, exclusive) of the region per axis.
+    lateral_axis : int
+    batch : int
+        Right-hand sides per MUMPS solve.
+
+    Returns
+    -------
+    columns : Columns
+    top_values : (m,) ndarray of int
+        What ``top_dofs_fn`` returned.
+    top_coords_mm : (m, 3) ndarray
+        Node position of each top dof, mm.
+    """
+    if volume.comm.size != 1:
+        raise ValueError("the condensed probe response is computed serially: pass a "
+                         "volume on MPI.COMM_SELF")
+    degree = ELEMENT_DEGREE[element]
+    timings = {}
+    start = time.perf_counter()
+    space, A = _bottom_clamped_matrix(volume, degree)
+    timings["assemble_s"] = time.perf_counter() - start
+    start = time.perf_counter()
+    ksp = _factorise(A)
+    timings["factor_s"] = time.perf_counter() - start
+    start = time.perf_counter()
+    nodes = lattice_dofs(space, volume.axes_mm, degree)
+    coords = space.tabulate_dof_coordinates()
+    top = np.asarray(top_dofs_fn(coords), dtype=np.int64)
+    boxes = np.asarray(region_boxes, dtype=np.int64)
+    sub = nodes[tuple(slice(degree * b0, degree * b1 + 1) for b0, b1 in boxes)]
+    sub = np.moveaxis(sub, lateral_axis, 0)
+    region_values = (3 * sub[..., None] + np.arange(3)).reshape(sub.shape[0], -1)  # (n_lat, rest)
+    n = A.getSize()[0]
+    m = len(top)
+    compliance = np.empty((m, m))
+    z = np.empty((region_values.shape[0], m, region_values.shape[1]))
+    factor = ksp.getPC().getFactorMatrix()
+    for j0 in range(0, m, batch):
+        cols = top[j0 : j0 + batch]
+        rhs = PETSc.Mat().createDense([n, len(cols)], comm=MPI.COMM_SELF)
+        rhs.setUp()
+        rhs.getDenseArray()[:] = 0.0
+        rhs.getDenseArray()[cols, np.arange(len(cols))] = 1.0
+        rhs.assemble()
+        sol = PETSc.Mat().createDense([n, len(cols)], comm=MPI.COMM_SELF)
+        sol.setUp()
+        sol.assemble()
+        factor.matSolve(rhs, sol)
+        x = sol.getDenseArray()
+        compliance[:, j0 : j0 + len(cols)] = x[top]
+        z[:, j0 : j0 + len(cols), :] = x[region_values].transpose(0, 2, 1)
+        rhs.destroy()
+        sol.destroy()
+    timings["columns_s"] = time.perf_counter() - start
+    ksp.destroy()
+    A.destroy()
+    compliance = 0.5 * (compliance + compliance.T)  # symmetric up to round-off
+    return Columns(compliance, z, timings, int(n)), top, coords[top // 3]

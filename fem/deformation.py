@@ -1,0 +1,171 @@
+"""The result of the deformation model: a displacement field you can query fast.
+
+No dolfinx here: a :class:`Deformation` holds the unit-depth solution as nodal
+values on the tensor lattice (identical on every MPI rank) and scales it.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fem.lattice import TensorField, jacobian_coefficients, min_jacobian
+from phantoms.errors import SceneError, SceneWarning
+
+MIN_JACOBIAN = 0.2
+"""Below this ``min det(I + grad u)`` the linear model is out of range (a warning)."""
+
+
+class FemSolverError(SceneError):
+    """The linear system could not be solved (singular, ill-conditioned, not converged)."""
+
+
+class LinearRangeWarning(SceneWarning):
+    """The deformation is too large for linear elasticity (crushed or inverted elements)."""
+
+
+@dataclass(eq=False)
+class UnitSolution:
+    """The displacement for 1 mm of indentation, shared by every scaled Deformation.
+
+    Attributes
+    ----------
+    field : TensorField
+        Displacement (mm per mm of depth) on the meshed part of the block.
+    symmetry_planes : dict of int to float
+        World axis -> plane coordinate (mm) about which the field is mirrored.
+    stiffness_n_per_mm : float
+        Push force per mm of depth, N/mm (whole block).
+    dofs : int
+    element : str
+    timings : dict of str to float
+    writer : callable or None
+        ``writer(path, scale)`` writes XDMF (collective under MPI).
+    """
+
+    field: TensorField
+    symmetry_planes: dict
+    stiffness_n_per_mm: float
+    dofs: int
+    element: str
+    timings: dict
+    writer: object = None
+    _jacobian: np.ndarray | None = field(default=None, repr=False)
+
+    def jacobian_coefficients(self) -> np.ndarray:
+        """(S, 3) coefficients of ``det(I + d grad u1)`` (computed once)."""
+        if self._jacobian is None:
+            start = time.perf_counter()
+            self._jacobian = jacobian_coefficients(self.field.gradient_samples())
+            self.timings["jacobian_s"] = time.perf_counter() - start
+        return self._jacobian
+
+    def mirrored(self, points_mm):
+        """Points folded into the meshed part, and the sign flips of each component.
+
+        Returns
+        -------
+        folded : (N, 3) ndarray, mm
+        signs : (N, 3) ndarray of +-1
+        """
+        p = np.array(points_mm, dtype=float).reshape(-1, 3)
+        signs = np.ones_like(p)
+        for axis, plane in self.symmetry_planes.items():
+            below = p[:, axis] < plane
+            p[below, axis] = 2.0 * plane - p[below, axis]
+            signs[below, axis] = -1.0
+        return p, signs
+
+
+@dataclass(frozen=True, eq=False)
+class Deformation:
+    """Displacement of the block for one probe indentation (linear elasticity).
+
+    Build it with :func:`fem.solve` or :meth:`fem.FEM.solve`; derive other depths with
+    :meth:`scaled` (no re-solve). Warns :class:`LinearRangeWarning` when
+    ``min_jacobian < 0.2``.
+
+    Attributes
+    ----------
+    depth_mm : float
+        Indentation of the probe along its depth direction (world -y), mm.
+    """
+
+    unit: UnitSolution = field(repr=False)
+    depth_mm: float
+    min_jacobian: float = field(init=False)
+
+    def __post_init__(self):
+        jac = min_jacobian(self.unit.jacobian_coefficients(), self.depth_mm)
+        object.__setattr__(self, "min_jacobian", jac)
+        if jac < MIN_JACOBIAN:
+            warnings.warn(
+                f"min det(I + grad u) = {jac:.3g} < {MIN_JACOBIAN} at {self.depth_mm:.3g} mm "
+                "depth: elements are crushed or inverted and the linear model is out of range; "
+                "use a smaller Indentation or Force",
+                LinearRangeWarning,
+                stacklevel=3,
+            )
+
+    @property
+    def reaction_force_n(self) -> float:
+        """Force the probe needs for this depth, N (along its depth direction)."""
+        return self.unit.stiffness_n_per_mm * self.depth_mm
+
+    @property
+    def max_abs_displacement_mm(self) -> np.ndarray:
+        """(3,) largest |u_x|, |u_y|, |u_z| over the mesh nodes, mm."""
+        values = self.unit.field.values.reshape(-1, 3)
+        return np.abs(values).max(axis=0) * abs(self.depth_mm)
+
+    @property
+    def dofs(self) -> int:
+        """Global number of unknowns of the solve."""
+        return self.unit.dofs
+
+    @property
+    def element(self) -> str:
+        """``P1``, ``P2`` or ``TH``."""
+        return self.unit.element
+
+    @property
+    def timings(self) -> dict:
+        """Seconds spent in each step (``mesh_s``, ``assemble_s``, ``factor_s``, ...)."""
+        return dict(self.unit.timings)
+
+    def displacement_at(self, points_mm) -> np.ndarray:
+        """Displacement at reference-configuration points.
+
+        Parameters
+        ----------
+        points_mm : (N, 3) array_like
+            World coordinates in mm (undeformed block).
+
+        Returns
+        -------
+        (N, 3) ndarray of float
+            Displacement in mm; NaN for points outside the block. The same on every
+            MPI rank.
+        """
+        folded, signs = self.unit.mirrored(points_mm)
+        u = self.unit.field.evaluate(folded)
+        u *= signs
+        u *= self.depth_mm
+        return u
+
+    def scaled(self, factor: float) -> Deformation:
+        """The deformation at ``factor`` times this depth (linear model, no re-solve)."""
+        return Deformation(self.unit, self.depth_mm * float(factor))
+
+    def write_xdmf(self, path) -> None:
+        """Write displacement (interpolated to P1, mm) and material tags for ParaView.
+
+        Collective under MPI. Only the meshed part of the block is written (a
+        quarter or a half when the symmetric model was solved).
+        """
+        if self.unit.writer is None:
+            raise RuntimeError("this Deformation has no mesh to write")
+        self.unit.writer(path, self.depth_mm)

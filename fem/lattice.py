@@ -1,0 +1,302 @@
+"""Fast evaluation of P1/P2 fields on a Kuhn-split tensor-product mesh (pure NumPy).
+
+The mesh is a graded tensor grid of boxes (hexahedra), each split into the six
+Kuhn tetrahedra that share the box's main diagonal: the tetrahedron containing a
+point with local box coordinates ``t`` in ``[0, 1]^3`` is the one whose vertex path
+``0 -> e_s0 -> e_s0 + e_s1 -> (1, 1, 1)`` follows the axes ``s`` sorted by
+decreasing ``t``. Its barycentric coordinates are
+``(1 - t_s0, t_s0 - t_s1, t_s1 - t_s2, t_s2)``. Because every edge of that
+triangulation joins lattice points, the P2 nodes are exactly the tensor grid
+refined once (midpoints added on every axis), and a P1 or P2 field is an array of
+nodal values on a lattice. Locating a point costs one ``searchsorted`` per axis.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+PERMUTATIONS = np.array(list(itertools.permutations(range(3))), dtype=np.int64)
+"""(6, 3): axis orders of the six Kuhn tetrahedra of a box."""
+
+EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+"""Vertex pairs of the six edges of a tetrahedron (P2 edge nodes)."""
+
+_PERM_ID = np.full((3, 3), -1, dtype=np.int64)
+for _i, _perm in enumerate(PERMUTATIONS):
+    _PERM_ID[_perm[0], _perm[2]] = _i  # first and last axis identify the permutation
+
+
+def kuhn_tetrahedra(cells_per_axis) -> np.ndarray:
+    """Vertex indices of the Kuhn split of a tensor grid of boxes.
+
+    Parameters
+    ----------
+    cells_per_axis : tuple of 3 int
+        Boxes along x, y, z.
+
+    Returns
+    -------
+    (6 * n_boxes, 4) ndarray of int64
+        Indices into the C-ordered vertex lattice of shape ``cells_per_axis + 1``.
+    """
+    n = np.asarray(cells_per_axis, dtype=np.int64)
+    strides = np.array([(n[1] + 1) * (n[2] + 1), n[2] + 1, 1], dtype=np.int64)
+    box = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
+    base = box @ strides
+    tets = []
+    for perm in PERMUTATIONS:
+        o1 = strides[perm[0]]
+        o2 = o1 + strides[perm[1]]
+        tets.append(np.stack([base, base + o1, base + o2, base + strides.sum()], 1))
+    return np.stack(tets, 1).reshape(-1, 4)
+
+
+class TensorField:
+    """A P1 or P2 vector field given by nodal values on a Kuhn-split tensor mesh.
+
+    Parameters
+    ----------
+    axes_mm : tuple of 3 ndarray
+        Vertex coordinates of the box grid along x, y, z in mm, each increasing.
+    degree : int
+        1 (values on the vertex lattice) or 2 (values on the once-refined lattice).
+    values : (L0, L1, L2, 3) ndarray of float
+        Nodal values; ``L_i = n_i + 1`` for P1 and ``2 n_i + 1`` for P2, where
+        ``n_i = len(axes_mm[i]) - 1``.
+    """
+
+    def __init__(self, axes_mm, degree: int, values):
+        self.axes_mm = tuple(np.asarray(a, float) for a in axes_mm)
+        self.degree = int(degree)
+        self.cells_per_axis = np.array([len(a) - 1 for a in self.axes_mm], dtype=np.int64)
+        shape = tuple(self.degree * self.cells_per_axis + 1)
+        values = np.asarray(values, float)
+        if values.shape != (*shape, 3):
+            raise ValueError(f"values must have shape {(*shape, 3)}, got {values.shape}")
+        self.values = values
+        self._flat = np.ascontiguousarray(values.reshape(-1, 3))
+        self._strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
+        self._table = None
+        self._inv_widths = [1.0 / np.diff(a) for a in self.axes_mm]
+        self._buckets = []
+        for a in self.axes_mm:
+            bucket_mm = 0.999 * np.diff(a).min()
+            starts = a[0] + bucket_mm * np.arange(int(np.ceil((a[-1] - a[0]) / bucket_mm)) + 1)
+            table = np.clip(np.searchsorted(a, starts, side="right") - 1, 0, len(a) - 2)
+            self._buckets.append((bucket_mm, table))
+
+    @staticmethod
+    def lattice_axes(axes_mm, degree: int):
+        """Node coordinates per axis of the value lattice (midpoints added for P2)."""
+        out = []
+        for a in axes_mm:
+            a = np.asarray(a, float)
+            if degree == 2:
+                fine = np.empty(2 * len(a) - 1)
+                fine[0::2] = a
+                fine[1::2] = 0.5 * (a[1:] + a[:-1])
+                a = fine
+            out.append(a)
+        return tuple(out)
+
+    def locate(self, points_mm, tol_mm: float = 1e-9):
+        """Box index and local coordinates of each point.
+
+        Parameters
+        ----------
+        points_mm : (N, 3) array_like
+            World coordinates, mm.
+        tol_mm : float
+            Points this far outside the block still count as on its faces.
+
+        Returns
+        -------
+        boxes : (N, 3) ndarray of int64
+            Box index per axis (clipped into range for outside points).
+        local : (N, 3) ndarray of float
+            Coordinates in ``[0, 1]^3`` inside the box.
+        inside : (N,) ndarray of bool
+            Whether the point lies in the block.
+        """
+        p = np.asarray(points_mm, float).reshape(-1, 3)
+        boxes = np.empty(p.shape, dtype=np.int64)
+        local = np.empty(p.shape)
+        inside = np.ones(len(p), dtype=bool)
+        for i, (a, (bucket_mm, table)) in enumerate(zip(self.axes_mm, self._buckets, strict=True)):
+            x = p[:, i]
+            inside &= (x >= a[0] - tol_mm) & (x <= a[-1] + tol_mm)
+            # a bucket is narrower than any box: at most one node inside it, so
+            # the box of its start is off by at most one (searchsorted is slower)
+            b = ((x - a[0]) * (1.0 / bucket_mm)).astype(np.int64)
+            np.clip(b, 0, len(table) - 1, out=b)
+            k = table[b]
+            k += x >= a[k + 1]
+            np.clip(k, 0, len(a) - 2, out=k)
+            boxes[:, i] = k
+            t = (x - a[k]) * self._inv_widths[i][k]
+            local[:, i] = np.clip(t, 0.0, 1.0, out=t)
+        return boxes, local, inside
+
+    def _tet_nodes(self, boxes, first, last):
+        """Flat lattice indices of the 4 vertices (and 6 edge nodes for P2).
+
+        ``boxes`` (M, 3) box indices; ``first`` and ``last`` (M,) the axes of the
+        first and last step of the Kuhn vertex path. Returns a list of (M,) index
+        arrays: 4 vertices, then the edges of :data:`EDGES` for P2.
+        """
+        s = self._strides
+        base = self.degree * (boxes[:, 0] * s[0] + boxes[:, 1] * s[1] + boxes[:, 2] * s[2])
+        o1 = s[first]
+        o2 = s.sum() - s[last]
+        o3 = int(s.sum())
+        if self.degree == 1:
+            return [base, base + o1, base + o2, base + o3]
+        offsets = [0, o1, o2, o3]
+        nodes = [base, base + 2 * o1, base + 2 * o2, base + 2 * o3]
+        nodes += [base + offsets[k] + offsets[m] for k, m in EDGES]
+        return nodes
+
+    @staticmethod
+    def _kuhn_path(t0, t1, t2):
+        """First and last axis of the Kuhn path through local coordinates ``t0, t1, t2``.
+
+        The first step goes along the largest coordinate (the first one on ties),
+        the last along the smallest (the last one on ties), so the two always differ.
+        """
+        first = np.where((t0 >= t1) & (t0 >= t2), 0, np.where(t1 >= t2, 1, 2))
+        last = np.where((t2 <= t1) & (t2 <= t0), 2, np.where(t1 <= t0, 1, 0))
+        return first, last
+
+    def evaluate(self, points_mm, chunk: int = 65536) -> np.ndarray:
+        """Field values at points.
+
+        Parameters
+        ----------
+        points_mm : (N, 3) array_like
+            World coordinates, mm.
+        chunk : int
+            Points processed at once (keeps temporaries in cache).
+
+        Returns
+        -------
+        (N, 3) ndarray of float
+            Values (same unit as ``values``); NaN for points outside the block.
+        """
+        p = np.asarray(points_mm, float).reshape(-1, 3)
+        out = np.empty(p.shape)
+        for start in range(0, len(p), chunk):
+            out[start : start + chunk] = self._evaluate_chunk(p[start : start + chunk])
+        return out
+
+    def _tet_table(self) -> np.ndarray:
+        """(6 B, k, 3) nodal values of every tetrahedron, row ``6 box + perm`` (built once)."""
+        if self._table is None:
+            n = self.cells_per_axis
+            boxes = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1)
+            boxes = boxes.reshape(-1, 3)
+            per_perm = []
+            for perm in PERMUTATIONS:
+                first = np.full(len(boxes), perm[0])
+                last = np.full(len(boxes), perm[2])
+                nodes = self._tet_nodes(boxes, first, last)
+                per_perm.append(np.stack([self._flat[k] for k in nodes], 1))
+            self._table = np.ascontiguousarray(np.stack(per_perm, 1).reshape(
+                6 * len(boxes), -1, 3))
+        return self._table
+
+    def _evaluate_chunk(self, p):
+        boxes, t, inside = self.locate(p)
+        t0, t1, t2 = (np.ascontiguousarray(t[:, i]) for i in range(3))
+        first, last = self._kuhn_path(t0, t1, t2)
+        t_max = np.maximum(np.maximum(t0, t1), t2)
+        t_min = np.minimum(np.minimum(t0, t1), t2)
+        t_mid = t0 + t1 + t2 - t_max - t_min
+        lam = (1.0 - t_max, t_max - t_mid, t_mid - t_min, t_min)
+        if self.degree == 1:
+            weights = np.stack(lam, 1)
+        else:
+            weights = np.empty((len(p), 10))
+            for k in range(4):
+                weights[:, k] = lam[k] * (2.0 * lam[k] - 1.0)
+            for e, (k, m) in enumerate(EDGES):
+                weights[:, 4 + e] = 4.0 * lam[k] * lam[m]
+        n = self.cells_per_axis
+        box = (boxes[:, 0] * n[1] + boxes[:, 1]) * n[2] + boxes[:, 2]
+        rows = 6 * box + _PERM_ID[first, last]
+        values = np.take(self._tet_table(), rows, axis=0)  # (M, k, 3), contiguous rows
+        acc = np.einsum("mk,mkc->mc", weights, values)
+        acc[~inside] = np.nan
+        return acc
+
+    def gradient_samples(self) -> np.ndarray:
+        """Gradient of the field at the centroid of every tetrahedron.
+
+        The centroid value is the cell mean of the gradient (exact for P1; for P2,
+        whose gradient is linear in a cell, the mean of its vertex values), which
+        stays finite where the field is singular (footprint edges).
+
+        Returns
+        -------
+        (S, 3, 3) ndarray of float
+            ``G[s, i, j] = d u_i / d x_j`` (value unit per mm), one per tetrahedron.
+        """
+        n = self.cells_per_axis
+        boxes = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
+        widths = np.stack(
+            [np.diff(self.axes_mm[i])[boxes[:, i]] for i in range(3)], 1
+        )  # (B, 3) box sizes, mm
+        samples = []
+        for perm in PERMUTATIONS:
+            first = np.full(len(boxes), perm[0])
+            last = np.full(len(boxes), perm[2])
+            nodes = [np.take(self._flat, k, axis=0) for k in self._tet_nodes(boxes, first, last)]
+            if self.degree == 1:
+                per_sample = [nodes]  # d u / d lambda_k = U_k: one constant gradient
+            else:  # at the centroid: d u / d lambda_k = sum of the 3 edge nodes at vertex k
+                edge = dict(zip(EDGES, nodes[4:], strict=True))
+                per_sample = [
+                    [sum(edge[(min(j, k), max(j, k))] for j in range(4) if j != k)
+                     for k in range(4)]
+                ]
+            for d in per_sample:
+                grad = np.empty((len(boxes), 3, 3))
+                # t_{perm[m]} enters lambda_m with -1 and lambda_{m+1} with +1
+                for m in range(3):
+                    axis = perm[m]
+                    grad[:, :, axis] = (d[m + 1] - d[m]) / widths[:, axis : axis + 1]
+                samples.append(grad)
+        return np.concatenate(samples, 0)
+
+
+def jacobian_coefficients(gradients) -> np.ndarray:
+    """Coefficients of ``det(I + f G) = 1 + c1 f + c2 f^2 + c3 f^3`` per sample.
+
+    Parameters
+    ----------
+    gradients : (S, 3, 3) ndarray
+        Displacement gradients at unit scale.
+
+    Returns
+    -------
+    (S, 3) ndarray
+        ``(trace G, sum of principal 2x2 minors, det G)``.
+    """
+    g = np.asarray(gradients, float)
+    a, b, c = g[:, 0, 0], g[:, 0, 1], g[:, 0, 2]
+    d, e, f = g[:, 1, 0], g[:, 1, 1], g[:, 1, 2]
+    p, q, r = g[:, 2, 0], g[:, 2, 1], g[:, 2, 2]
+    minor_ei = e * r - f * q
+    c2 = (a * e - b * d) + (a * r - c * p) + minor_ei
+    c3 = a * minor_ei - b * (d * r - f * p) + c * (d * q - e * p)
+    return np.stack([a + e + r, c2, c3], 1)
+
+
+def min_jacobian(coefficients, factor: float) -> float:
+    """Smallest ``det(I + factor * G)`` over the samples of :func:`jacobian_coefficients`."""
+    c = np.asarray(coefficients, float)
+    if len(c) == 0:
+        return 1.0
+    f = float(factor)
+    return float(np.min(1.0 + f * (c[:, 0] + f * (c[:, 1] + f * c[:, 2]))))

@@ -1,0 +1,133 @@
+"""The probe: a flat rectangular footprint pressed into the top face ``y = Dimension.y``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from phantoms.errors import SceneError
+from phantoms.scene import Grid
+from phantoms.zone import AcquisitionZone
+
+_TOL_MM = 1e-6
+
+
+@dataclass(frozen=True)
+class Probe:
+    """Footprint of the probe on the top face of the block.
+
+    Attributes
+    ----------
+    centre_mm : tuple of 3 float
+        Centre of the footprint (the zone's ``Position``), world mm; ``y`` is the top face.
+    width_mm : float
+        Lateral extent of the footprint (along ``lateral_axis``), mm.
+    elevation_mm : float
+        Elevation extent (along the other horizontal axis), mm.
+    lateral_axis : int
+        World axis of the lateral direction: 2 (z, the thesis pose) or 0 (x).
+    """
+
+    centre_mm: tuple[float, float, float]
+    width_mm: float
+    elevation_mm: float
+    lateral_axis: int = 2
+
+    @classmethod
+    def from_zone(cls, zone: AcquisitionZone, grid: Grid, footprint_mm=None) -> Probe:
+        """The probe of an acquisition zone, checked against the block.
+
+        Parameters
+        ----------
+        zone : AcquisitionZone
+            Pose: ``position_mm`` is the footprint centre, the depth direction must be
+            world ``-y`` and the lateral direction world x or z.
+        grid : Grid
+            The block ``[0, dimension_mm]``.
+        footprint_mm : (2,) tuple of float, optional
+            (width, elevation) in mm; default the zone's Width x Height.
+
+        Raises
+        ------
+        phantoms.SceneError
+            When the probe does not push into the top face or its footprint leaves it.
+        """
+        depth = zone.depth_direction
+        if not np.allclose(depth, [0.0, -1.0, 0.0], atol=1e-9):
+            raise SceneError(
+                f"the probe must push along world -y into the top face; its depth direction is "
+                f"{np.round(depth, 6).tolist()} (use Angle -90 about Axis (0, 0, 1), or turn "
+                "the probe about y only)",
+                "AcquisitionZone.Angle",
+            )
+        lateral = zone.lateral_direction
+        axis = int(np.argmax(np.abs(lateral)))
+        if axis == 1 or abs(abs(lateral[axis]) - 1.0) > 1e-9:
+            raise SceneError(
+                f"the footprint must be aligned with the block: lateral direction "
+                f"{np.round(lateral, 6).tolist()} is not along x or z (turn about y by a "
+                "multiple of 90 degrees)",
+                "AcquisitionZone.Angle",
+            )
+        width, elevation = footprint_mm if footprint_mm is not None else (
+            zone.width_mm,
+            zone.height_mm,
+        )
+        probe = cls(tuple(float(v) for v in zone.position_mm), float(width), float(elevation), axis)
+        probe.check(grid)
+        return probe
+
+    @property
+    def elevation_axis(self) -> int:
+        """World axis of the elevation direction (0 or 2)."""
+        return 2 - self.lateral_axis
+
+    def half_extents_mm(self) -> np.ndarray:
+        """(3,) half sizes of the footprint along world x, y (0) and z, mm."""
+        half = np.zeros(3)
+        half[self.lateral_axis] = self.width_mm / 2
+        half[self.elevation_axis] = self.elevation_mm / 2
+        return half
+
+    def bounds_mm(self) -> np.ndarray:
+        """(2, 3) lower and upper corners of the footprint, world mm (y = top face)."""
+        c = np.asarray(self.centre_mm, float)
+        h = self.half_extents_mm()
+        return np.array([c - h, c + h])
+
+    def check(self, grid: Grid) -> None:
+        """Raise :class:`phantoms.SceneError` unless the footprint lies on the top face."""
+        if not (self.width_mm > 0 and self.elevation_mm > 0):
+            raise SceneError(
+                f"footprint {self.width_mm} x {self.elevation_mm} mm must have positive sizes",
+                "FEM.Footprint",
+            )
+        dim = np.asarray(grid.dimension_mm, float)
+        y = self.centre_mm[1]
+        if abs(y - dim[1]) > _TOL_MM:
+            raise SceneError(
+                f"the probe face is at y = {y} mm but the top face of the block is at "
+                f"y = {dim[1]} mm: the probe does not touch the tissue (set Position.y to "
+                f"{dim[1]})",
+                "AcquisitionZone.Position",
+            )
+        lo, hi = self.bounds_mm()
+        for i, name in ((0, "x"), (2, "z")):
+            if lo[i] < -_TOL_MM or hi[i] > dim[i] + _TOL_MM:
+                raise SceneError(
+                    f"the probe footprint spans {name} = [{lo[i]:g}, {hi[i]:g}] mm, off the top "
+                    f"face [0, {dim[i]:g}] mm; move the probe or shrink the footprint",
+                    "AcquisitionZone.Position",
+                )
+
+    def on_footprint(self, x_mm, tol_mm: float = 1e-7) -> np.ndarray:
+        """(N,) bool for (3, N) points: on the top face and inside the footprint."""
+        lo, hi = self.bounds_mm()
+        return (
+            (np.abs(x_mm[1] - self.centre_mm[1]) < tol_mm)
+            & (x_mm[0] >= lo[0] - tol_mm)
+            & (x_mm[0] <= hi[0] + tol_mm)
+            & (x_mm[2] >= lo[2] - tol_mm)
+            & (x_mm[2] <= hi[2] + tol_mm)
+        )

@@ -1,0 +1,204 @@
+"""The tissue block as a graded, material-tagged tetrahedral mesh."""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import dolfinx.fem
+import dolfinx.mesh
+import numpy as np
+from mpi4py import MPI
+
+from fem import compat
+from fem.grading import Refinement, graded_axis
+from fem.lattice import kuhn_tetrahedra
+from fem.presets import MeshSizes
+from fem.probe import Probe
+from phantoms.errors import SceneError, SceneWarning
+from phantoms.phantom import Phantom
+from phantoms.scene import Grid
+
+_TOL_MM = 1e-9
+
+
+def _object_refinements(phantom: Phantom, axis: int, domain, sizes: MeshSizes):
+    """Soft refinements along ``axis`` around the faces of every non-covering object."""
+    out = []
+    dim = phantom.dimension_mm
+    for obj in phantom.objects:
+        lo, hi = obj.bounds_mm(dim)
+        a, b = max(lo[axis], domain[0]), min(hi[axis], domain[1])
+        if b <= a or (a <= domain[0] + _TOL_MM and b >= domain[1] - _TOL_MM):
+            continue  # outside, or spans the whole axis: nothing to resolve along it
+        per = 4.0 if obj.shape == "Sphere" else 2.0  # spheres are staircased: finer
+        size = float(np.clip((hi[axis] - lo[axis]) / per, sizes.h_min_mm, sizes.h_max_mm))
+        out.append(Refinement(a, b, size, hard=False))
+    return out
+
+
+def build_axes(grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes,
+               symmetry=(False, False)):
+    """Node coordinates of the graded tensor mesh along x, y and z.
+
+    Parameters
+    ----------
+    grid : Grid
+        The block ``[0, dimension_mm]``.
+    phantom : Phantom
+        Objects whose faces get nodes and finer elements.
+    probe : Probe
+        Footprint whose edges become nodes, with elements of ``h_min_mm`` inside.
+    sizes : MeshSizes
+    symmetry : (2,) tuple of bool
+        Keep only ``x >= centre`` (first) and ``z >= centre`` (second) of the probe.
+
+    Returns
+    -------
+    tuple of 3 ndarray
+        Increasing node coordinates in mm along x, y, z.
+    """
+    dim = np.asarray(grid.dimension_mm, float)
+    lo_fp, hi_fp = probe.bounds_mm()
+    axes = []
+    for axis in range(3):
+        lo = 0.0
+        if axis != 1 and symmetry[axis // 2]:
+            lo = float(probe.centre_mm[axis])
+        domain = (lo, float(dim[axis]))
+        growth = sizes.growth
+        if axis == 1:
+            probe_ref = [Refinement(dim[1], dim[1], sizes.h_min_mm)]
+            growth = sizes.depth_growth or sizes.growth
+        else:  # h_min at the footprint's edges (where the strain is singular), graded inside
+            edges = [e for e in (lo_fp[axis], hi_fp[axis]) if e > lo + _TOL_MM]
+            probe_ref = [Refinement(e, e, sizes.h_min_mm) for e in edges]
+        refs = probe_ref + _object_refinements(phantom, axis, domain, sizes)
+        axes.append(graded_axis(domain[0], domain[1], refs, sizes.h_max_mm, growth))
+    return tuple(axes)
+
+
+def check_materials(phantom: Phantom, incompressible_ok: bool) -> None:
+    """Raise :class:`phantoms.SceneError` for E <= 0, or nu outside (-1, 0.5) ((0, 0.5] for TH)."""
+    items = [(o.name or f"GeomObj[{i}]", o) for i, o in enumerate(phantom.objects)]
+    items.append(("Background", phantom.background))
+    for name, obj in items:
+        e, nu = obj.youngs_modulus_kpa, obj.poisson_ratio
+        if not (np.isfinite(e) and e > 0):
+            raise SceneError(f"Young's modulus must be > 0 kPa, got {e}", f"{name}.E")
+        if incompressible_ok and not 0.0 < nu <= 0.5:  # TH uses 1 / lambda
+            raise SceneError(f"Poisson ratio must be in (0, 0.5] for TH, got {nu}", f"{name}.nu")
+        if not incompressible_ok and not -1.0 < nu < 0.5:
+            hint = ' (nu = 0.5 needs FEM.Element "TH", Taylor-Hood)' if nu == 0.5 else ""
+            raise SceneError(f"Poisson ratio must be in (-1, 0.5) for P1/P2, got {nu}{hint}",
+                             f"{name}.nu")
+
+
+class Volume:
+    """A graded tetrahedral mesh of the block with material tags and DG0 E, nu.
+
+    Parameters
+    ----------
+    grid : Grid
+    phantom : Phantom
+    probe : Probe
+    sizes : MeshSizes
+    symmetry : (2,) tuple of bool
+        Mesh only the half ``x >= probe x`` (first flag) and/or ``z >= probe z``.
+    comm : MPI communicator
+
+    Attributes
+    ----------
+    axes_mm : tuple of 3 ndarray
+        Node coordinates of the tensor mesh (boxes split into 6 Kuhn tetrahedra).
+    mesh : dolfinx.mesh.Mesh
+    cell_tags : dolfinx.mesh.MeshTags
+        Per cell: 1 + index of the phantom component (0 for the background).
+    youngs_modulus : dolfinx.fem.Function
+        DG0, N/mm^2 (= MPa), taken at cell midpoints.
+    poisson_ratio : dolfinx.fem.Function
+        DG0.
+    symmetry_planes : dict of int to float
+        World axis -> coordinate (mm) of each symmetry plane of the cut model.
+    timings : dict of str to float
+        ``mesh_s``: time to build the mesh and materials, s.
+    """
+
+    def __init__(self, grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes, *,
+                 symmetry=(False, False), comm=MPI.COMM_WORLD):
+        start = time.perf_counter()
+        self.grid, self.phantom, self.probe, self.sizes = grid, phantom, probe, sizes
+        self.symmetry = tuple(bool(s) for s in symmetry)
+        self.symmetry_planes = {
+            axis: float(probe.centre_mm[axis])
+            for axis, flag in zip((0, 2), self.symmetry, strict=True)
+            if flag
+        }
+        self.axes_mm = build_axes(grid, phantom, probe, sizes, self.symmetry)
+        self.comm = comm
+        self.mesh = self._make_mesh(comm)
+        self._tag_cells()
+        self.timings = {"mesh_s": time.perf_counter() - start}
+
+    @property
+    def cells_per_axis(self) -> tuple[int, int, int]:
+        """Boxes along x, y, z (each split into 6 tetrahedra)."""
+        return tuple(len(a) - 1 for a in self.axes_mm)
+
+    @property
+    def bounds_mm(self) -> np.ndarray:
+        """(2, 3) lower and upper corners of the meshed (possibly cut) block, mm."""
+        return np.array([[a[0] for a in self.axes_mm], [a[-1] for a in self.axes_mm]])
+
+    def _make_mesh(self, comm):
+        if comm.rank == 0:
+            points = np.stack(np.meshgrid(*self.axes_mm, indexing="ij"), -1).reshape(-1, 3)
+            cells = kuhn_tetrahedra(self.cells_per_axis)
+        else:
+            points, cells = np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64)
+        return compat.create_tet_mesh(comm, cells, points)
+
+    def _tag_cells(self):
+        msh = self.mesh
+        tdim = msh.topology.dim
+        cmap = msh.topology.index_map(tdim)
+        cells = np.arange(cmap.size_local + cmap.num_ghosts, dtype=np.int32)
+        midpoints = dolfinx.mesh.compute_midpoints(msh, tdim, cells)
+        component = self.phantom.component(midpoints)
+        self.cell_tags = dolfinx.mesh.meshtags(msh, tdim, cells, (component + 1).astype(np.int32))
+        self.cell_tags.name = "material"
+        dg0 = compat.dg0_space(msh)
+        self.youngs_modulus = dolfinx.fem.Function(dg0, name="E_N_per_mm2")
+        self.youngs_modulus.interpolate(
+            lambda x: 1e-3 * self.phantom.youngs_modulus_kpa(x.T)  # kPa -> N/mm^2
+        )
+        self.poisson_ratio = dolfinx.fem.Function(dg0, name="nu")
+        self.poisson_ratio.interpolate(lambda x: self.phantom.poisson_ratio(x.T))
+        owned = component[: cmap.size_local]
+        counts = np.bincount(owned + 1, minlength=len(self.phantom.objects) + 1)
+        self.cell_counts = self.comm.allreduce(counts, op=MPI.SUM)
+        self._warn_unresolved()
+
+    def _warn_unresolved(self):
+        dim = self.phantom.dimension_mm
+        for i, obj in enumerate(self.phantom.objects):
+            lo, hi = obj.bounds_mm(dim)
+            if not obj.touches_grid(dim):
+                continue
+            across = []  # object extent / largest cell overlapping it, per axis
+            for axis, a in enumerate(self.axes_mm):
+                extent = hi[axis] - lo[axis]
+                if extent >= a[-1] - a[0] - _TOL_MM:
+                    continue
+                overlap = (a[1:] > lo[axis]) & (a[:-1] < hi[axis])
+                if overlap.any():
+                    across.append(extent / np.diff(a)[overlap].max())
+            if self.cell_counts[i + 1] == 0 or (across and min(across) < 2.0):
+                label = obj.name or f"GeomObj[{i}]"
+                warnings.warn(
+                    f"{label} ({obj.shape}, size {obj.size_mm} mm) is not resolved by the mesh "
+                    f"({min(across, default=0):.1f} cells across, {self.cell_counts[i + 1]} "
+                    "cells tagged); lower FEM.Resolution or choose preset \"accurate\"",
+                    SceneWarning,
+                    stacklevel=3,
+                )

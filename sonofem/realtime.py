@@ -1,0 +1,208 @@
+"""Real-time frame sequences: a probe sliding along the top face, or pushing deeper.
+
+Both use the condensed probe response (:class:`fem.condensed.ProbeResponse`,
+computed once per scene and cached on disk): each frame is a small dense patch
+solve, a superposition, the scatterer update of the thesis (steps 2-5) and the
+convolution B-mode. The scatterers come from the scene's fixed per-cell streams,
+so frames are spatially coherent: a scatterer seen by two overlapping zones has
+the same identity and amplitude in both.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+import imaging
+import scatterers
+from phantoms import Scene, SceneError
+from sonofem.pipeline import Frame
+
+
+def _lateral_axis(scene: Scene) -> int:
+    lateral = scene.zone.lateral_direction
+    return int(np.argmax(np.abs(lateral)))
+
+
+def footprint_centres(scene: Scene, positions_mm) -> list[tuple[float, float]]:
+    """Footprint centres (x, z) in world mm from a probe path.
+
+    Parameters
+    ----------
+    scene : Scene
+    positions_mm : sequence of float, or sequence of (2,) float
+        Lateral offsets (mm) of the probe from the scene's zone position along its
+        lateral axis, or absolute (x, z) centres on the top face (mm).
+
+    Returns
+    -------
+    list of (x, z) tuples, mm
+    """
+    p = np.asarray(positions_mm, dtype=float)
+    if p.size == 0:
+        raise SceneError("the probe path is empty: give at least one position", "positions_mm")
+    x0, _, z0 = (float(v) for v in scene.zone.position_mm)
+    if p.ndim == 1:
+        lat = _lateral_axis(scene)
+        return [(x0 + o, z0) if lat == 0 else (x0, z0 + o) for o in p.tolist()]
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise SceneError(f"positions must be lateral offsets (N,) or (x, z) pairs (N, 2) in mm, "
+                         f"got shape {p.shape}", "positions_mm")
+    return [(float(x), float(z)) for x, z in p]
+
+
+def probe_response(scene: Scene, positions_mm, *, max_depth_mm: float, sizes=None,
+                   cache_dir=None, use_cache: bool = True):
+    """The scene's condensed probe response for a path (read from the cache when possible).
+
+    Parameters
+    ----------
+    scene : Scene
+    positions_mm : sequence
+        See :func:`footprint_centres`.
+    max_depth_mm : float
+        Deepest indentation the frames will use, mm.
+    sizes : fem.MeshSizes, optional
+        Mesh sizes (default the scene's preset).
+    cache_dir : path, optional
+        Default ``$SONOFEM_CACHE_DIR`` or ``~/.cache/sonofem``.
+    use_cache : bool
+
+    Returns
+    -------
+    fem.condensed.ProbeResponse
+    """
+    from fem.condensed import ProbeResponse  # dolfinx only when a response is built
+
+    return ProbeResponse.for_scene(scene, footprint_centres(scene, positions_mm),
+                                   max_depth_mm=max_depth_mm, sizes=sizes,
+                                   cache_dir=cache_dir, use_cache=use_cache)
+
+
+def zone_at(scene: Scene, centre_xz_mm):
+    """The scene's acquisition zone moved so its position is ``centre_xz_mm`` on the top face."""
+    x, z = centre_xz_mm
+    target = np.array([x, scene.grid.dimension_mm[1], z], dtype=float)
+    return scene.zone.moved(target - np.asarray(scene.zone.position_mm, float))
+
+
+def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None) -> Frame:
+    """One deformed frame with the footprint at ``centre_xz_mm`` pushed ``depth_mm``.
+
+    Parameters
+    ----------
+    scene : Scene
+    response : fem.condensed.ProbeResponse
+    centre_xz_mm : (2,) float
+        Footprint centre (x, z), world mm.
+    depth_mm : float
+        Indentation, mm; 0 gives the undeformed reference frame at that position.
+    unit : fem.condensed.UnitPatch, optional
+        The 1 mm response of this footprint, when already solved (depth sequences).
+
+    Returns
+    -------
+    sonofem.pipeline.Frame
+        ``scene`` has the moved zone; ``timings_s`` has ``deformation``,
+        ``scatterers`` and ``bmode`` (s).
+    """
+    from fem.condensed import PatchDeformation
+
+    timings = {}
+    zone = zone_at(scene, centre_xz_mm)
+    start = time.perf_counter()
+    response.check_depth(depth_mm)
+    deformation = None
+    if depth_mm > 0:
+        if unit is None:
+            unit = response.unit_patch(centre_xz_mm, zone_width_mm=scene.zone.width_mm)
+        deformation = PatchDeformation(unit, float(depth_mm))
+    timings["deformation"] = time.perf_counter() - start
+    start = time.perf_counter()
+    weight = scene.phantom.weight
+    if deformation is not None:
+        scat, zone_def = scatterers.deformed_frame(
+            scene.grid, zone, deformation.displacement_at, deformation.max_abs_displacement_mm,
+            weight=weight,
+        )
+    else:
+        scat, zone_def = scatterers.extract(scene.grid, zone, weight=weight), zone
+    probe = scat.in_probe_frame(zone_def)
+    timings["scatterers"] = time.perf_counter() - start
+    start = time.perf_counter()
+    image = imaging.simulate_bmode(probe, scat.amplitudes, width_mm=zone.width_mm,
+                                   depth_mm=zone.depth_mm, settings=scene.imaging)
+    timings["bmode"] = time.perf_counter() - start
+    return Frame(
+        scene=replace(scene, zone=zone),
+        depth_mm=float(depth_mm),
+        force_n=None if deformation is None else float(deformation.reaction_force_n),
+        zone=zone_def,
+        scatterers=scat,
+        probe_positions_mm=probe,
+        image=image,
+        deformation=deformation,
+        timings_s=timings,
+    )
+
+
+def probe_path_frames(scene: Scene, positions_mm, depth_mm: float, *, response=None,
+                      sizes=None, cache_dir=None) -> list[Frame]:
+    """Frames of the probe sliding along the top face at a fixed depth.
+
+    Parameters
+    ----------
+    scene : Scene
+    positions_mm : sequence
+        Lateral offsets (mm) from the scene's zone position, or (x, z) centres
+        (see :func:`footprint_centres`).
+    depth_mm : float
+        Indentation at every position, mm.
+    response : fem.condensed.ProbeResponse, optional
+        A response covering the path; default :func:`probe_response` for this path
+        and depth (cached on disk).
+    sizes, cache_dir
+        For :func:`probe_response`.
+
+    Returns
+    -------
+    list of Frame
+        One per position, in order.
+    """
+    centres = footprint_centres(scene, positions_mm)
+    if response is None:
+        response = probe_response(scene, centres, max_depth_mm=max(float(depth_mm), 1e-3),
+                                  sizes=sizes, cache_dir=cache_dir)
+    return [frame_at(scene, response, c, depth_mm) for c in centres]
+
+
+def depth_frames(scene: Scene, depths_mm, *, position_mm=None, response=None, sizes=None,
+                 cache_dir=None) -> list[Frame]:
+    """Frames of one footprint pushed to several depths (one patch solve, scaled).
+
+    Parameters
+    ----------
+    scene : Scene
+    depths_mm : sequence of float
+        Indentations, mm (0 gives the reference frame).
+    position_mm : float or (2,) float, optional
+        Lateral offset or (x, z) centre of the footprint; default the scene's zone.
+    response, sizes, cache_dir
+        As for :func:`probe_path_frames`.
+
+    Returns
+    -------
+    list of Frame
+    """
+    depths = [float(d) for d in depths_mm]
+    where = [0.0] if position_mm is None else [position_mm]
+    centre = footprint_centres(scene, where)[0]
+    if response is None:
+        response = probe_response(scene, [centre], max_depth_mm=max(max(depths), 1e-3),
+                                  sizes=sizes, cache_dir=cache_dir)
+    unit = None
+    if any(d > 0 for d in depths):
+        unit = response.unit_patch(centre, zone_width_mm=scene.zone.width_mm)
+    return [frame_at(scene, response, centre, d, unit=unit) for d in depths]
