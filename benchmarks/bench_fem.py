@@ -102,6 +102,7 @@ def main():
               "peak memory MB | max error um | RMS error um | force N (error) | "
               "1M-point eval s |")
     rows = [header, "|" + "---|" * 10]
+    details = []
     print(header, flush=True)
     for element, preset, symmetry in CONFIGS:
         start = time.perf_counter()
@@ -114,7 +115,11 @@ def main():
                f"{np.sqrt(np.mean(err**2)):.0f} | {r['force']:.4f} "
                f"({100 * (r['force'] / f_ref - 1):+.1f}%) | {r['eval_1m_s']:.2f} |")
         rows.append(row)
-        print(row, f"  [{time.perf_counter() - start:.0f} s, steps {r['timings']}]", flush=True)
+        steps = ", ".join(f"{k[:-2]} {v:.2f}" for k, v in r["timings"].items())
+        details.append(f"- {element} {preset} {'quarter' if symmetry else 'full'}: {steps} s; "
+                       f"min det(I + grad u) = {r['min_jacobian']:.2f}; depth sweep of 9 "
+                       f"depths by `scaled`: {1e3 * r['sweep_s']:.1f} ms")
+        print(row, f"  [{time.perf_counter() - start:.0f} s; {details[-1]}]", flush=True)
     text = "\n".join([
         "# Benchmark: fem (deformation model)",
         "",
@@ -134,6 +139,17 @@ def main():
         f" --repeats {args.repeats}`",
         "",
         *rows,
+        "",
+        "Steps of the last timed run (seconds) per configuration:",
+        "",
+        *details,
+        "",
+        "Reading the table: P1 locks at nu = 0.49 (force 26-59% too high, 0.14-0.33 mm",
+        "errors that refinement cures only slowly); P2 and Taylor-Hood do not. The quarter",
+        "model (exact symmetry of the thesis scenes about the probe's planes, detected",
+        "automatically) has the same mesh as the full one mirrored, and so the same answer,",
+        "at a quarter of the dofs and about an eighth of the time. The default `balanced`",
+        "preset is P2 with h_min 0.25 mm at the footprint edges, growth 1.7, h_max 4 mm.",
         "",
     ])
     DOC.write_text(text)

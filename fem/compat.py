@@ -52,6 +52,8 @@ def create_tet_mesh(comm, cells, points_mm):
     """
     cells = np.ascontiguousarray(cells, dtype=np.int64).reshape(-1, 4)
     points_mm = np.ascontiguousarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    # 0.5.2: (comm, cells, x, domain); 0.8/0.9: (comm, cells, x, e) with e a ufl.Mesh
+    # (0.10 moved e before x: pass it positionally only to the two known orders)
     return dolfinx.mesh.create_mesh(comm, cells, points_mm, _coordinate_domain())
 
 
@@ -74,7 +76,7 @@ def taylor_hood_space(msh):
     if NEW_SPACES:
         import basix.ufl
 
-        cell = msh.basix_cell()
+        cell = "tetrahedron"  # every mesh of this package
         mixed = basix.ufl.mixed_element(
             [
                 basix.ufl.element("Lagrange", cell, 2, shape=(3,)),

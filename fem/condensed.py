@@ -210,6 +210,102 @@ def zone_region_mm(scene: Scene, centres_mm, max_depth_mm: float, lateral_axis: 
     return np.array([np.clip(lo, 0, dim), np.clip(hi, 0, dim)])
 
 
+@dataclass(frozen=True, eq=False)
+class ResponsePlan:
+    """What a :class:`ProbeResponse` will be computed on (no dolfinx needed).
+
+    Attributes
+    ----------
+    resolved : fem.presets.Resolved
+        The scene's FEM settings.
+    sizes : fem.MeshSizes
+    footprints : fem.condensed_build.FootprintSet
+    axes_mm : tuple of 3 ndarray
+        Mesh node coordinates with the footprint band.
+    top_box_mm : (2, 3) ndarray
+        Box enclosing every footprint on the top face.
+    region_boxes : (3, 2) ndarray of int
+        Box ranges of the region where the displacement is kept.
+    max_depth_mm : float
+    """
+
+    resolved: object
+    sizes: object
+    footprints: object
+    axes_mm: tuple
+    top_box_mm: np.ndarray
+    region_boxes: np.ndarray
+    max_depth_mm: float
+
+    def description(self, phantom) -> dict:
+        """Everything the response depends on, for :func:`fem.cache.cache_key`."""
+        import dolfinx
+
+        from fem.condensed_build import cell_materials
+
+        fps = self.footprints
+        return {
+            "what": "ProbeResponse", "axes": [np.asarray(a) for a in self.axes_mm],
+            "materials": cell_materials(self.axes_mm, phantom),
+            "element": self.resolved.element, "contact": self.resolved.contact,
+            "bottom": "clamped", "lateral_axis": fps.lateral_axis,
+            "footprint": [fps.width_mm, fps.elevation_mm], "centres": np.asarray(fps.centres_mm),
+            "top_box": self.top_box_mm, "region_boxes": self.region_boxes,
+            "max_depth_mm": self.max_depth_mm, "dolfinx": dolfinx.__version__,
+        }
+
+    def estimate(self) -> dict:
+        """Sizes of the precomputation before doing it.
+
+        Returns
+        -------
+        dict
+            ``dofs`` (full model), ``top_dofs`` (columns), ``region_values`` (rows of
+            ``Z``) and ``bytes`` (``Z`` and ``G`` in float64).
+        """
+        d = ELEMENT_DEGREE[self.resolved.element]
+        lattice = TensorField.lattice_axes(self.axes_mm, d)
+        lo, hi = self.top_box_mm
+        n_top = 1
+        for axis in (0, 2):
+            a = lattice[axis]
+            n_top *= int(((a >= lo[axis] - _TOL_MM) & (a <= hi[axis] + _TOL_MM)).sum())
+        n_top *= 1 if self.resolved.contact == "frictionless" else 3
+        region = 3 * int(np.prod([d * (b1 - b0) + 1 for b0, b1 in self.region_boxes]))
+        return {"dofs": 3 * int(np.prod([len(a) for a in lattice])), "top_dofs": n_top,
+                "region_values": region, "bytes": 8 * (region * n_top + n_top**2)}
+
+
+def plan_response(scene: Scene, centres_mm, *, max_depth_mm: float, sizes=None) -> ResponsePlan:
+    """Mesh, footprints and region of the response for ``centres_mm`` (see ProbeResponse).
+
+    Raises
+    ------
+    phantoms.SceneError
+        For element TH, no centre, a footprint off the top face, a bad depth.
+    """
+    from fem.condensed_build import FootprintSet, footprint_axes
+
+    resolved = presets.resolve(scene.fem)
+    if resolved.element not in ("P1", "P2"):
+        raise SceneError(f"the real-time response supports elements P1 and P2, not "
+                         f"{resolved.element!r}; set FEM.Element to \"P2\"", "FEM.Element")
+    check_depth(max_depth_mm, scene.grid.dimension_mm[1], "max_depth_mm")
+    sizes = sizes or resolved.sizes
+    zone_probe = Probe.from_zone(scene.zone, scene.grid, resolved.footprint_mm)
+    lat = zone_probe.lateral_axis
+    xz = np.asarray(centres_mm, float).reshape(-1, 2)
+    centres = tuple((float(x), float(z)) for x, z in xz)
+    if not centres:
+        raise SceneError("give at least one footprint centre (x, z) in mm", "positions_mm")
+    fps = FootprintSet(centres, zone_probe.width_mm, zone_probe.elevation_mm, lat)
+    axes = footprint_axes(scene.grid, scene.phantom, fps, sizes)
+    top_box = fps.bounds_mm(float(scene.grid.dimension_mm[1]))
+    region = zone_region_mm(scene, centres, float(max_depth_mm), lat)
+    boxes = _region_boxes(axes, region[0], region[1])
+    return ResponsePlan(resolved, sizes, fps, axes, top_box, boxes, float(max_depth_mm))
+
+
 class ProbeResponse:
     """The condensed response of a scene's block to its probe at many positions.
 
@@ -294,36 +390,8 @@ class ProbeResponse:
         phantoms.SceneError
             For element TH, a footprint off the top face, a bad depth.
         """
-        from fem.condensed_build import FootprintSet, cell_materials, footprint_axes
-
-        resolved = presets.resolve(scene.fem)
-        if resolved.element not in ("P1", "P2"):
-            raise SceneError(f"the real-time response supports elements P1 and P2, not "
-                             f"{resolved.element!r}; set FEM.Element to \"P2\"", "FEM.Element")
-        check_depth(max_depth_mm, scene.grid.dimension_mm[1], "max_depth_mm")
-        sizes = sizes or resolved.sizes
-        zone_probe = Probe.from_zone(scene.zone, scene.grid, resolved.footprint_mm)
-        lat = zone_probe.lateral_axis
-        centres = tuple((float(x), float(z)) for x, z in np.asarray(centres_mm, float).reshape(-1, 2))
-        if not centres:
-            raise SceneError("give at least one footprint centre (x, z) in mm", "positions_mm")
-        fps = FootprintSet(centres, zone_probe.width_mm, zone_probe.elevation_mm, lat)
-        axes = footprint_axes(scene.grid, scene.phantom, fps, sizes)
-        top = float(scene.grid.dimension_mm[1])
-        top_box = fps.bounds_mm(top)
-        region = zone_region_mm(scene, centres, float(max_depth_mm), lat)
-        boxes = _region_boxes(axes, region[0], region[1])
-        import dolfinx
-
-        description = {
-            "what": "ProbeResponse", "axes": [np.asarray(a) for a in axes],
-            "materials": cell_materials(axes, scene.phantom), "element": resolved.element,
-            "contact": resolved.contact, "bottom": "clamped", "lateral_axis": lat,
-            "footprint": [fps.width_mm, fps.elevation_mm], "centres": np.asarray(centres),
-            "top_box": top_box, "region_boxes": boxes, "max_depth_mm": float(max_depth_mm),
-            "dolfinx": dolfinx.__version__,
-        }
-        key = cache.cache_key(description)
+        plan = plan_response(scene, centres_mm, max_depth_mm=max_depth_mm, sizes=sizes)
+        key = cache.cache_key(plan.description(scene.phantom))
         path = cache.entry_path(key, cache_dir)
         if use_cache:
             start = time.perf_counter()
@@ -332,7 +400,7 @@ class ProbeResponse:
                 arrays, attrs = hit
                 attrs = dict(attrs, read_s=time.perf_counter() - start)
                 return cls(arrays, attrs, key=key, from_cache=True, cache_path=path)
-        arrays, attrs = _precompute(scene, fps, axes, sizes, resolved, top_box, boxes)
+        arrays, attrs = _precompute(scene, plan)
         attrs["max_depth_mm"] = float(max_depth_mm)
         if use_cache:
             start = time.perf_counter()
@@ -469,11 +537,13 @@ class ProbeResponse:
                 "was precomputed for; rebuild it with a larger max_depth_mm", "Indentation")
 
 
-def _precompute(scene, fps, axes, sizes, resolved, top_box, boxes):
+def _precompute(scene: Scene, plan: ResponsePlan):
     """Arrays and attributes of a new response (the dolfinx part)."""
     from fem.condensed_build import FixedAxesVolume, compute_columns
 
     start = time.perf_counter()
+    fps, axes, sizes, resolved = plan.footprints, plan.axes_mm, plan.sizes, plan.resolved
+    top_box, boxes = plan.top_box_mm, plan.region_boxes
     top = float(scene.grid.dimension_mm[1])
     volume = FixedAxesVolume(scene.grid, scene.phantom, fps.union_probe(scene.grid), sizes, axes)
     lat, elev = fps.lateral_axis, 2 - fps.lateral_axis

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fem.lattice import TensorField, jacobian_coefficients, min_jacobian
+from fem.lattice import TensorField, jacobian_coefficients, min_jacobian, sample_centroids_mm
 from phantoms.errors import SceneError, SceneWarning
 
 MIN_JACOBIAN = 0.2
@@ -63,6 +63,13 @@ class UnitSolution:
             self.timings["jacobian_s"] = time.perf_counter() - start
         return self._jacobian
 
+    def worst_cell_mm(self, depth_mm: float) -> np.ndarray:
+        """(3,) centroid (mm) of the cell with the smallest ``det(I + grad u)`` at a depth."""
+        c = self.jacobian_coefficients()
+        f = float(depth_mm)
+        k = int(np.argmin(1.0 + f * (c[:, 0] + f * (c[:, 1] + f * c[:, 2]))))
+        return sample_centroids_mm(self.field)[k]
+
     def mirrored(self, points_mm):
         """Points folded into the meshed part, and the sign flips of each component.
 
@@ -74,9 +81,9 @@ class UnitSolution:
         p = np.array(points_mm, dtype=float).reshape(-1, 3)
         signs = np.ones_like(p)
         for axis, plane in self.symmetry_planes.items():
-            below = p[:, axis] < plane
-            p[below, axis] = 2.0 * plane - p[below, axis]
-            signs[below, axis] = -1.0
+            offset = p[:, axis] - plane
+            np.copysign(1.0, offset, out=signs[:, axis])  # -1 below the plane
+            p[:, axis] = plane + np.abs(offset)
         return p, signs
 
 
@@ -99,13 +106,16 @@ class Deformation:
     min_jacobian: float = field(init=False)
 
     def __post_init__(self):
-        jac = min_jacobian(self.unit.jacobian_coefficients(), self.depth_mm)
+        coefficients = self.unit.jacobian_coefficients()
+        jac = min_jacobian(coefficients, self.depth_mm)
         object.__setattr__(self, "min_jacobian", jac)
         if jac < MIN_JACOBIAN:
+            where = self.unit.worst_cell_mm(self.depth_mm)
             warnings.warn(
                 f"min det(I + grad u) = {jac:.3g} < {MIN_JACOBIAN} at {self.depth_mm:.3g} mm "
-                "depth: elements are crushed or inverted and the linear model is out of range; "
-                "use a smaller Indentation or Force",
+                f"depth, near {np.round(where, 2).tolist()} mm: elements are crushed or "
+                "inverted and the linear model is out of range there; use a smaller "
+                "Indentation or Force",
                 LinearRangeWarning,
                 stacklevel=3,
             )

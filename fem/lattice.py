@@ -28,28 +28,66 @@ for _i, _perm in enumerate(PERMUTATIONS):
     _PERM_ID[_perm[0], _perm[2]] = _i  # first and last axis identify the permutation
 
 
-def kuhn_tetrahedra(cells_per_axis) -> np.ndarray:
+def _path_offsets(first, last, reflected):
+    """Corner offsets (0/1 per axis) of the 4 vertices of Kuhn tetrahedra.
+
+    ``first``/``last`` (M,) are the axes of the first and last step of the vertex
+    path ``0 -> e_first -> 1 - e_last -> 1`` in the box's (possibly reflected)
+    local frame; ``reflected`` (M, 3) bool flips an axis (the split mirrored).
+
+    Returns
+    -------
+    list of 4 (M, 3) ndarray of int64
+    """
+    axes = np.arange(3)
+    o1 = (first[:, None] == axes).astype(np.int64)
+    o2 = (last[:, None] != axes).astype(np.int64)
+    zero, one = np.zeros_like(o1), np.ones_like(o1)
+    r = np.asarray(reflected, dtype=np.int64)
+    return [o ^ r for o in (zero, o1, o2, one)]
+
+
+def box_reflections(cells_per_axis, reflect=None) -> np.ndarray:
+    """(B, 3) bool: which axes each box (C order) mirrors its Kuhn split along."""
+    n = [int(k) for k in cells_per_axis]
+    out = np.zeros((int(np.prod(n)), 3), dtype=bool)
+    if reflect is None:
+        return out
+    grids = np.meshgrid(*[np.asarray(reflect[i], bool).reshape(n[i]) for i in range(3)],
+                        indexing="ij")
+    for i in range(3):
+        out[:, i] = grids[i].ravel()
+    return out
+
+
+def kuhn_tetrahedra(cells_per_axis, reflect=None) -> np.ndarray:
     """Vertex indices of the Kuhn split of a tensor grid of boxes.
 
     Parameters
     ----------
     cells_per_axis : tuple of 3 int
         Boxes along x, y, z.
+    reflect : tuple of 3 (n_i,) bool arrays, optional
+        Per axis, the box layers whose split is mirrored along that axis (a mesh
+        mirror-symmetric about a plane between layers). Default: none.
 
     Returns
     -------
     (6 * n_boxes, 4) ndarray of int64
-        Indices into the C-ordered vertex lattice of shape ``cells_per_axis + 1``.
+        Indices into the C-ordered vertex lattice of shape ``cells_per_axis + 1``,
+        the 6 tetrahedra of each box in :data:`PERMUTATIONS` order.
     """
     n = np.asarray(cells_per_axis, dtype=np.int64)
     strides = np.array([(n[1] + 1) * (n[2] + 1), n[2] + 1, 1], dtype=np.int64)
     box = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
     base = box @ strides
+    refl = box_reflections(n, reflect)
     tets = []
     for perm in PERMUTATIONS:
-        o1 = strides[perm[0]]
-        o2 = o1 + strides[perm[1]]
-        tets.append(np.stack([base, base + o1, base + o2, base + strides.sum()], 1))
+        first = np.full(len(box), perm[0])
+        last = np.full(len(box), perm[2])
+        offsets = _path_offsets(first, last, refl)
+        tets.append(np.stack([base + o @ strides for o in offsets], 1))
     return np.stack(tets, 1).reshape(-1, 4)
 
 
@@ -65,9 +103,11 @@ class TensorField:
     values : (L0, L1, L2, 3) ndarray of float
         Nodal values; ``L_i = n_i + 1`` for P1 and ``2 n_i + 1`` for P2, where
         ``n_i = len(axes_mm[i]) - 1``.
+    reflect : tuple of 3 (n_i,) bool arrays, optional
+        Box layers whose split is mirrored (as given to :func:`kuhn_tetrahedra`).
     """
 
-    def __init__(self, axes_mm, degree: int, values):
+    def __init__(self, axes_mm, degree: int, values, reflect=None):
         self.axes_mm = tuple(np.asarray(a, float) for a in axes_mm)
         self.degree = int(degree)
         self.cells_per_axis = np.array([len(a) - 1 for a in self.axes_mm], dtype=np.int64)
@@ -79,6 +119,8 @@ class TensorField:
         self._flat = np.ascontiguousarray(values.reshape(-1, 3))
         self._strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
         self._table = None
+        self._reflect = None if reflect is None else tuple(
+            np.asarray(reflect[i], bool).reshape(int(self.cells_per_axis[i])) for i in range(3))
         self._inv_widths = [1.0 / np.diff(a) for a in self.axes_mm]
         self._buckets = []
         for a in self.axes_mm:
@@ -139,22 +181,28 @@ class TensorField:
             local[:, i] = np.clip(t, 0.0, 1.0, out=t)
         return boxes, local, inside
 
+    def _reflections(self, boxes) -> np.ndarray:
+        """(M, 3) bool: mirrored axes of the split of each box (``boxes`` (M, 3) indices)."""
+        out = np.zeros(boxes.shape, dtype=bool)
+        if self._reflect is not None:
+            for i in range(3):
+                out[:, i] = self._reflect[i][boxes[:, i]]
+        return out
+
     def _tet_nodes(self, boxes, first, last):
         """Flat lattice indices of the 4 vertices (and 6 edge nodes for P2).
 
         ``boxes`` (M, 3) box indices; ``first`` and ``last`` (M,) the axes of the
-        first and last step of the Kuhn vertex path. Returns a list of (M,) index
-        arrays: 4 vertices, then the edges of :data:`EDGES` for P2.
+        first and last step of the Kuhn vertex path in the box's local frame.
+        Returns a list of (M,) index arrays: 4 vertices, then the edges of
+        :data:`EDGES` for P2.
         """
         s = self._strides
         base = self.degree * (boxes[:, 0] * s[0] + boxes[:, 1] * s[1] + boxes[:, 2] * s[2])
-        o1 = s[first]
-        o2 = s.sum() - s[last]
-        o3 = int(s.sum())
+        offsets = [o @ s for o in _path_offsets(first, last, self._reflections(boxes))]
         if self.degree == 1:
-            return [base, base + o1, base + o2, base + o3]
-        offsets = [0, o1, o2, o3]
-        nodes = [base, base + 2 * o1, base + 2 * o2, base + 2 * o3]
+            return [base + o for o in offsets]
+        nodes = [base + 2 * o for o in offsets]
         nodes += [base + offsets[k] + offsets[m] for k, m in EDGES]
         return nodes
 
@@ -191,7 +239,7 @@ class TensorField:
         return out
 
     def _tet_table(self) -> np.ndarray:
-        """(6 B, k, 3) nodal values of every tetrahedron, row ``6 box + perm`` (built once)."""
+        """(6 B, 3, k) nodal values of every tetrahedron, row ``6 box + perm`` (built once)."""
         if self._table is None:
             n = self.cells_per_axis
             boxes = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1)
@@ -202,12 +250,14 @@ class TensorField:
                 last = np.full(len(boxes), perm[2])
                 nodes = self._tet_nodes(boxes, first, last)
                 per_perm.append(np.stack([self._flat[k] for k in nodes], 1))
-            self._table = np.ascontiguousarray(np.stack(per_perm, 1).reshape(
-                6 * len(boxes), -1, 3))
+            table = np.stack(per_perm, 1).reshape(6 * len(boxes), -1, 3)
+            self._table = np.ascontiguousarray(table.transpose(0, 2, 1))  # (6 B, 3, k)
         return self._table
 
     def _evaluate_chunk(self, p):
         boxes, t, inside = self.locate(p)
+        if self._reflect is not None:  # local frame of a mirrored split
+            t = np.where(self._reflections(boxes), 1.0 - t, t)
         t0, t1, t2 = (np.ascontiguousarray(t[:, i]) for i in range(3))
         first, last = self._kuhn_path(t0, t1, t2)
         t_max = np.maximum(np.maximum(t0, t1), t2)
@@ -225,8 +275,8 @@ class TensorField:
         n = self.cells_per_axis
         box = (boxes[:, 0] * n[1] + boxes[:, 1]) * n[2] + boxes[:, 2]
         rows = 6 * box + _PERM_ID[first, last]
-        values = np.take(self._tet_table(), rows, axis=0)  # (M, k, 3), contiguous rows
-        acc = np.einsum("mk,mkc->mc", weights, values)
+        values = np.take(self._tet_table(), rows, axis=0)  # (M, 3, k), contiguous rows
+        acc = np.einsum("mk,mck->mc", weights, values)
         acc[~inside] = np.nan
         return acc
 
@@ -247,6 +297,7 @@ class TensorField:
         widths = np.stack(
             [np.diff(self.axes_mm[i])[boxes[:, i]] for i in range(3)], 1
         )  # (B, 3) box sizes, mm
+        signs = np.where(self._reflections(boxes), -1.0, 1.0)
         samples = []
         for perm in PERMUTATIONS:
             first = np.full(len(boxes), perm[0])
@@ -266,8 +317,26 @@ class TensorField:
                 for m in range(3):
                     axis = perm[m]
                     grad[:, :, axis] = (d[m + 1] - d[m]) / widths[:, axis : axis + 1]
+                grad *= signs[:, None, :]  # a mirrored local axis runs backwards
                 samples.append(grad)
         return np.concatenate(samples, 0)
+
+
+def sample_centroids_mm(field: TensorField) -> np.ndarray:
+    """(S, 3) centroids (mm) of the tetrahedra, in the order of :meth:`gradient_samples`."""
+    n = field.cells_per_axis
+    boxes = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
+    lo = np.stack([field.axes_mm[i][boxes[:, i]] for i in range(3)], 1)
+    widths = np.stack([np.diff(field.axes_mm[i])[boxes[:, i]] for i in range(3)], 1)
+    reflected = field._reflections(boxes)
+    out = []
+    for perm in PERMUTATIONS:
+        first = np.full(len(boxes), perm[0])
+        last = np.full(len(boxes), perm[2])
+        local = np.mean(_path_offsets(first, last, np.zeros_like(reflected)), axis=0)
+        local = np.where(reflected, 1.0 - local, local)
+        out.append(lo + local * widths)
+    return np.concatenate(out, 0)
 
 
 def jacobian_coefficients(gradients) -> np.ndarray:

@@ -317,9 +317,11 @@ class FEM:
                 detail += f", MUMPS INFOG(1) = {factor.getMumpsInfog(1)}"
             except (AttributeError, PETSc.Error):
                 pass
+        hint = "try FEM.Solver \"mumps\"" if self.solver != "mumps" else (
+            "reduce the stiffness contrast or nu")
         return (f"{what}{detail}: the system is singular or too ill-conditioned for solver "
                 f"{self.solver!r} with element {self.element}; check that E > 0 everywhere, "
-                "the stiffness contrast and nu, or try solver \"mumps\"")
+                f"the stiffness contrast and nu, or {hint}")
 
     def _check_solution(self, x):
         reason = self._ksp.getConvergedReason()
@@ -379,7 +381,8 @@ class FEM:
             lattice[idx] = val
         if np.isnan(lattice).any():
             raise RuntimeError("some lattice nodes received no displacement value")
-        return TensorField(axes, degree, lattice.reshape(*shape, 3))
+        return TensorField(axes, degree, lattice.reshape(*shape, 3),
+                           reflect=getattr(self.volume, "reflect", None))
 
     def release(self) -> None:
         """Free the matrix and its factorisation (the solution and mesh stay for output)."""

@@ -73,6 +73,9 @@ def build_axes(grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes,
         else:  # h_min at the footprint's edges (where the strain is singular), graded inside
             edges = [e for e in (lo_fp[axis], hi_fp[axis]) if e > lo + _TOL_MM]
             probe_ref = [Refinement(e, e, sizes.h_min_mm) for e in edges]
+            # the probe's centre plane is a node plane (the mesh mirrors about it)
+            centre = float(probe.centre_mm[axis])
+            probe_ref.append(Refinement(centre, centre, sizes.h_max_mm))
         refs = probe_ref + _object_refinements(phantom, axis, domain, sizes)
         axes.append(graded_axis(domain[0], domain[1], refs, sizes.h_max_mm, growth))
     return tuple(axes)
@@ -111,6 +114,9 @@ class Volume:
     ----------
     axes_mm : tuple of 3 ndarray
         Node coordinates of the tensor mesh (boxes split into 6 Kuhn tetrahedra).
+    reflect : tuple of 3 ndarray of bool
+        Per axis, the box layers whose split is mirrored (those below the probe's
+        centre in x and z), see :func:`fem.lattice.kuhn_tetrahedra`.
     mesh : dolfinx.mesh.Mesh
     cell_tags : dolfinx.mesh.MeshTags
         Per cell: 1 + index of the phantom component (0 for the background).
@@ -135,6 +141,13 @@ class Volume:
             if flag
         }
         self.axes_mm = build_axes(grid, phantom, probe, sizes, self.symmetry)
+        # boxes on the low side of the probe's planes get the mirrored Kuhn split, so
+        # every footprint edge sees the same tetrahedra (the mesh is mirror-symmetric
+        # about the probe): P2 is markedly less accurate at edges of the other orientation
+        self.reflect = tuple(
+            0.5 * (a[1:] + a[:-1]) < (probe.centre_mm[i] if i != 1 else -np.inf)
+            for i, a in enumerate(self.axes_mm)
+        )
         self.comm = comm
         self.mesh = self._make_mesh(comm)
         self._tag_cells()
@@ -153,7 +166,7 @@ class Volume:
     def _make_mesh(self, comm):
         if comm.rank == 0:
             points = np.stack(np.meshgrid(*self.axes_mm, indexing="ij"), -1).reshape(-1, 3)
-            cells = kuhn_tetrahedra(self.cells_per_axis)
+            cells = kuhn_tetrahedra(self.cells_per_axis, getattr(self, "reflect", None))
         else:
             points, cells = np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64)
         return compat.create_tet_mesh(comm, cells, points)

@@ -72,10 +72,10 @@ scenes = {
 # (`deform=False`, no solve). Rows 2-3: one FEM solve per scene at the deepest
 # depth, scaled to the others (linear elasticity).
 #
-# At 4.5 mm the linear model reports crushed elements (`min det(I + grad u) < 0`)
-# right at the edges of the probe (the stress singularity of a rigid punch); we
-# record that warning instead of hiding it. Everywhere the scatterers of the zone
-# are the Jacobian is well above zero (see the cell counts below).
+# At 4.5 mm the linear model reports crushed elements (`min det(I + grad u) < 0`):
+# a 12 x 1 mm footprint pushed 4.5 mm strains the tissue right under it by tens
+# of percent, far beyond small strains. We record that warning instead of hiding
+# it, and measure below which scatterers of the zone are affected.
 
 # %%
 with warnings.catch_warnings(record=True) as caught:
@@ -93,6 +93,29 @@ for name, scene in scenes.items():
 assert [fr.depth_mm for frames in (reference, *deformed.values()) for fr in frames] == DEPTHS_MM * 3
 rows = {"no deformation": reference, **{f"deformed, {k}": v for k, v in deformed.items()}}
 print(f"frames done in {time.perf_counter() - START:.1f} s")
+
+# %% [markdown]
+# Where the linear model is out of range: the local volume ratio
+# `det(I + grad u)` at the reference position of every scatterer of the zone
+# (`analysis.volume_ratio`, central differences; NaN for the few within 0.02 mm
+# of the top face).
+
+# %%
+for name, frames in deformed.items():
+    for fr in frames[1:]:
+        born_at = analysis.reference_positions_mm(fr.scene.grid, fr.scatterers)
+        ratio = analysis.volume_ratio(fr.deformation, born_at)
+        crushed = ratio <= 0.2
+        depth_of_crushed = fr.probe_positions_mm[crushed, 2]
+        print(f"{name:12s} {fr.depth_mm} mm: median det {np.nanmedian(ratio):.3f}, "
+              f"{crushed.sum()} of {len(ratio)} scatterers at det <= 0.2"
+              + (f", all within {depth_of_crushed.max():.2f} mm of the probe face"
+                 if crushed.any() else ""))
+        # Measured: none at 2.5 mm; at 4.5 mm 0.7-0.8 % of the scatterers, all in
+        # the first 0.35 mm under the probe face (tolerance: < 2 %, < 0.5 mm).
+        assert crushed.mean() < (1e-9 if fr.depth_mm < 3 else 0.02), crushed.sum()
+        assert not crushed.any() or depth_of_crushed.max() < 0.5, depth_of_crushed.max()
+        assert abs(np.nanmedian(ratio) - 1) < 0.05  # nearly incompressible (nu 0.49)
 
 # %%
 fig, axes = plt.subplots(3, 3, figsize=(8.4, 10.5))
@@ -128,9 +151,10 @@ plt.close(fig)
 #   graded to the footprint with the probe edges on mesh lines, and the probe
 #   is frictionless (prescribed normal displacement).
 # * **Element.** We use P2 tetrahedra, free of volumetric locking at nu = 0.49;
-#   linear P1 tetrahedra over-predict the force here by about 28 % (see
-#   `docs/bench-fem.md`), so a P1 model is *stiffer*, the wrong way to explain a
-#   lower thesis force: the thesis's patch or boundary conditions must be softer.
+#   linear P1 tetrahedra lock and over-predict the force (by 45-60 % on our
+#   meshes, notebook 03 and `docs/bench-fem.md`), so a P1 model is *stiffer*: the
+#   wrong way to explain a lower thesis force. The thesis's contact patch or
+#   boundary conditions must be softer than ours.
 #
 # A rough analytic check: a rigid flat circular punch of the footprint's area
 # (radius a = sqrt(12/pi) = 1.95 mm) on a half-space needs
@@ -151,6 +175,13 @@ half_space_n = 2 * np.sqrt(12 / np.pi) * 50e-3 / (1 - 0.49**2) * 2.5
 # numbers give 0.99/0.55 = 1.80 and 1.05/0.57 = 1.84).
 for name in deformed:
     assert abs(force[name][2] / force[name][1] - 1.8) < 1e-9, force[name]
+# The sweep scales one solve at 4.5 mm; an independent solve at 2.5 mm must give
+# the same force and field (linearity of the model, not of the bookkeeping).
+direct = fem.solve(scenes["homogeneous"], depth_mm=2.5)
+assert abs(direct.reaction_force_n / force["homogeneous"][1] - 1) < 1e-6, direct.reaction_force_n
+probe_points = deformed["homogeneous"][1].zone.corners_mm()
+scaled_u = deformed["homogeneous"][2].deformation.scaled(2.5 / 4.5).displacement_at(probe_points)
+assert np.allclose(direct.displacement_at(probe_points), scaled_u, atol=1e-9)
 # A stiffer inclusion needs more force for the same depth (thesis: +3.6 % at 2.5 mm,
 # +6.1 % at 4.5 mm; ours +1 to +2 %, a 4 mm cube carries little of the load).
 assert np.all(force["inclusion"][1:] > force["homogeneous"][1:] * 1.005), force
@@ -237,6 +268,23 @@ for name, u in u_y.items():
 # 0.775 mm, top 0.81 vs 1.03 mm (tolerance: a 1 % margin).
 assert u_y["inclusion"][1] < 0.99 * u_y["homogeneous"][1], u_y
 assert u_y["inclusion"][0] < 0.9 * u_y["homogeneous"][0], u_y
+# %%
+y = np.linspace(25, 0, 251)
+line = np.column_stack([np.full_like(y, 12.5), y, np.full_like(y, 12.5)])
+fig, ax = plt.subplots(figsize=(4.5, 3.4))
+for (name, frames), colour in zip(deformed.items(), ("C0", "C3"), strict=True):
+    ax.plot(-frames[2].deformation.displacement_at(line)[:, 1], 25 - y, color=colour, label=name)
+ax.axhspan(10.5, 14.5, color="grey", alpha=0.2, label="inclusion (reference)")
+ax.invert_yaxis()
+ax.set_xlabel("downward displacement -u_y (mm), probe at 4.5 mm")
+ax.set_ylabel("depth below the undeformed surface (mm)")
+ax.legend(fontsize=7)
+ax.grid(alpha=0.3)
+fig.tight_layout()
+fig.savefig(OUT / "displacement_profile.png", dpi=100)
+plt.close(fig)
+
+# %%
 # A 10x stiffer cube shortens about 5x less (ours: 0.08 vs 0.47 mm).
 assert (u_y["inclusion"][0] - u_y["inclusion"][2]) < 0.3 * (u_y["homogeneous"][0]
                                                            - u_y["homogeneous"][2]), u_y

@@ -129,6 +129,15 @@ for d in DEPTHS_MM[1:]:
 # says so too: see the warning above).
 
 # %%
+born_at = analysis.reference_positions_mm(scene.grid, deformed[2].scatterers)
+ratio = analysis.volume_ratio(deformed[2].deformation, born_at)
+crushed = ratio <= 0.2
+print(f"4.5 mm: {crushed.sum()} of {len(ratio)} scatterers at det(I + grad u) <= 0.2, "
+      f"deepest {deformed[2].probe_positions_mm[crushed, 2].max():.2f} mm")
+# Measured: 18 of 5148, all in the squeezed fat (0.8-1.3 mm): < 1 %, above 1.5 mm.
+assert crushed.mean() < 0.01 and deformed[2].probe_positions_mm[crushed, 2].max() < 1.5
+
+# %%
 layers = {}
 for fr in deformed:
     layers[fr.depth_mm] = {name: analysis.scatterer_extent_mm(fr, analysis.born_in(fr, name))

@@ -183,3 +183,37 @@ def born_in(frame, name: str) -> np.ndarray:
         raise ValueError(f"no phantom object named {name!r}; the scene has {names}")
     born = reference_positions_mm(frame.scene.grid, frame.scatterers)
     return frame.scene.phantom.component(born) == names.index(name)
+
+
+def volume_ratio(deformation, points_mm, step_mm: float = 0.02) -> np.ndarray:
+    """Local volume ratio ``det(I + grad u)`` at reference points, by central differences.
+
+    1 means no volume change, below 1 compression, <= 0 an inverted (crushed)
+    element: the linear model is out of range there.
+
+    Parameters
+    ----------
+    deformation : fem.Deformation
+        Anything with ``displacement_at((N, 3) mm) -> (N, 3) mm``.
+    points_mm : (N, 3) array_like
+        Reference-configuration world points, mm.
+    step_mm : float
+        Finite-difference step, mm (smaller than the elements).
+
+    Returns
+    -------
+    (N,) ndarray of float
+        NaN where a stencil point leaves the block.
+    """
+    p = np.asarray(points_mm, float).reshape(-1, 3)
+    grad = np.empty((len(p), 3, 3))
+    for axis in range(3):
+        offset = np.zeros(3)
+        offset[axis] = step_mm
+        forward = deformation.displacement_at(p + offset)
+        backward = deformation.displacement_at(p - offset)
+        grad[:, :, axis] = (forward - backward) / (2.0 * step_mm)
+    out = np.full(len(p), np.nan)
+    finite = np.isfinite(grad).all(axis=(1, 2))
+    out[finite] = np.linalg.det(np.eye(3) + grad[finite])
+    return out

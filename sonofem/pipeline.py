@@ -183,5 +183,8 @@ def sweep(scene: Scene, depths_mm, *, deform: bool = True, comm=None) -> list[Fr
     frames = []
     for d in depths:
         deformation = base.scaled(d / deepest) if (base is not None and d > 0) else None
-        frames.append(simulate(scene, deform=d > 0, deformation=deformation))
+        if deformation is None:  # depth 0: the probe rests on the surface
+            frames.append(simulate(scene, deform=False, depth_mm=0.0))
+        else:
+            frames.append(simulate(scene, deformation=deformation))
     return frames

@@ -76,8 +76,9 @@ def test_kuhn_split_fills_boxes():
     assert vol.sum() == pytest.approx(3.0 * 2.0 * 1.0, rel=1e-14)
 
 
+@pytest.mark.parametrize("mirrored", [False, True])
 @pytest.mark.parametrize("degree", [1, 2])
-def test_lattice_reproduces_polynomials(degree):
+def test_lattice_reproduces_polynomials(degree, mirrored):
     rng = np.random.default_rng(0)
     axes = [np.sort(np.r_[0.0, rng.uniform(0, 3, 5), 3.0]), np.linspace(0, 2, 4), np.r_[0, 0.3, 1]]
     A = np.array([[0.1, 0.2, -0.3], [0.05, -0.1, 0.2], [0.3, 0.1, 0.0]])
@@ -86,7 +87,8 @@ def test_lattice_reproduces_polynomials(degree):
         return p @ A.T + (degree == 2) * 0.1 * p[..., [0]] ** 2 * np.array([1.0, 0.0, 0.0])
 
     lattice = np.stack(np.meshgrid(*TensorField.lattice_axes(axes, degree), indexing="ij"), -1)
-    field = TensorField(axes, degree, exact(lattice))
+    reflect = [np.arange(len(a) - 1) < 2 for a in axes] if mirrored else None
+    field = TensorField(axes, degree, exact(lattice), reflect=reflect)
     p = rng.uniform(0, 1, (2000, 3)) * [3, 2, 1]
     np.testing.assert_allclose(field.evaluate(p), exact(p), atol=1e-13)
     assert np.isnan(field.evaluate(np.array([[3.1, 1.0, 0.5]]))).all()
@@ -152,19 +154,18 @@ def test_structured_evaluation_matches_dolfinx_eval():
 
 
 def test_quarter_model_matches_full_model():
-    # symmetry: the quarter model mirrored back agrees with the full model to
-    # discretisation accuracy (same nodes, but the Kuhn split is not mirror-symmetric)
+    # symmetry: the quarter model mirrored back equals the full model
     grid, phantom, probe = block(dim=(8.0, 6.0, 10.0), footprint=(4.0, 1.0), nu=0.49)
     sizes = MeshSizes(0.5, 2.0, 1.5)
     full = FEM(Volume(grid, phantom, probe, sizes, comm=COMM)).solve(1.0)
     quarter = FEM(Volume(grid, phantom, probe, sizes, symmetry=(True, True), comm=COMM)).solve(1.0)
     assert quarter.dofs < full.dofs / 3
     pts = np.random.default_rng(5).uniform(0, 1, (2000, 3)) * [8.0, 6.0, 10.0]
-    diff = np.abs(quarter.displacement_at(pts) - full.displacement_at(pts))
-    # measured: max 58 um next to the footprint edge (25 um at h_min 0.25), RMS 3.8 um
-    assert diff.max() < 0.08
-    assert np.sqrt(np.mean(diff**2)) < 0.006
-    assert quarter.reaction_force_n == pytest.approx(full.reaction_force_n, rel=0.01)
+    # the full mesh is the quarter mesh mirrored (Kuhn split reflected below the probe's
+    # planes), so the two solutions agree to round-off
+    np.testing.assert_allclose(quarter.displacement_at(pts), full.displacement_at(pts),
+                               rtol=0, atol=1e-10)
+    assert quarter.reaction_force_n == pytest.approx(full.reaction_force_n, rel=1e-10)
 
 
 def _mms_error(element, n):
@@ -339,3 +340,15 @@ def test_detect_symmetry():
     off = ph.GeomObject("Sphere", (10.0, 12.5, 12.5), 2.0, 1.0, 40.0, 0.49)
     lopsided = replace(scene, phantom=replace(scene.phantom, objects=(*scene.phantom.objects, off)))
     assert fem.detect_symmetry(lopsided, probe) == (False, True)
+
+
+def test_repeated_solve_reuses_factorisation():
+    # a second solve with the same operator skips the factorisation (fem-notes.md: a
+    # MUMPS re-solve costs a few percent of the factorisation) and gives the same field
+    model = fem.build(thesis_scene(preset="fast"), comm=COMM)
+    first = model.unit_solution()
+    factor_s = model.timings["factor_s"]
+    ksp = model._ksp
+    again = model._solve_unit()
+    assert model._ksp is ksp and model.timings["factor_s"] < 0.1 * factor_s
+    np.testing.assert_array_equal(again.field.values, first.field.values)

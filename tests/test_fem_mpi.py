@@ -68,3 +68,20 @@ def test_parallel_dofs_and_force_gathered_once():
     serial = FEM(Volume(grid, phantom, probe, MeshSizes(0.5, 2.0, 1.5), symmetry=(True, True),
                         comm=MPI.COMM_SELF), element="P2", bottom="sliding").solve(0.02)
     assert d.dofs == serial.dofs
+
+
+def test_parallel_off_centre_probe():
+    # probe moved 2 mm along z: only the x plane is a symmetry, the mesh is mirrored in z
+    from dataclasses import replace
+
+    scene = thesis_scene(preset="fast")
+    scene = replace(scene, zone=scene.zone.moved((0.0, 0.0, 2.0)))
+    parallel = fem.solve(scene, comm=WORLD)
+    serial = fem.solve(scene, comm=MPI.COMM_SELF)
+    pts = _points(3000)
+    u_par, u_ser = parallel.displacement_at(pts), serial.displacement_at(pts)
+    inside = ~np.isnan(u_ser[:, 0])
+    err = np.abs(u_par[inside] - u_ser[inside]).max() / np.abs(u_ser[inside]).max()
+    assert WORLD.allreduce(err, op=MPI.MAX) < 1e-8
+    f_rel = abs(parallel.reaction_force_n / serial.reaction_force_n - 1.0)
+    assert WORLD.allreduce(f_rel, op=MPI.MAX) < 1e-8

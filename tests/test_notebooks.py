@@ -3,7 +3,8 @@
 Each notebook asserts its own key numbers (with tolerances and their sources, see
 the notebooks); here each one runs in a fresh interpreter, as ``make test`` and a
 user would run it, and must exit 0 and leave its PNGs in ``SONOFEM_NOTEBOOK_OUT``.
-Measured run times on the 2-core machine: 01 about 6 s, 02 about 6 s, 03 about 15 s.
+Measured run times on the shared 2-core machine: 01 about 8 s, 02 about 5 s, 03 15-27 s
+(about 40 s for the file).
 """
 
 import os
@@ -25,6 +26,7 @@ EXPECTED = {
         "fig4_6_probe_to_inclusion.png",
         "fig4_8_cell_counts.png",
         "force_depth.png",
+        "displacement_profile.png",
     ],
     "02_breast_tumour.py": ["fig4_11_bmode.png", "breast_depth_profiles.png"],
     "03_speed_accuracy.py": ["speed_accuracy.png"],
@@ -61,7 +63,7 @@ def test_notebook_converts_to_ipynb(name, tmp_path):
     jupytext = pytest.importorskip("jupytext")
     notebook = jupytext.read(NOTEBOOKS / name)
     # Percent format with its header: the markdown and code cells survive the round
-    # trip (01 has 21 cells, 02 has 13, 03 has 11: a title and at least 5 code cells).
+    # trip (01 has 25 cells, 02 has 13, 03 has 11: a title and at least 5 code cells).
     kinds = [cell.cell_type for cell in notebook.cells]
     assert kinds[0] == "markdown" and kinds.count("code") >= 5, kinds
     assert notebook.metadata["jupytext"]["text_representation"]["format_name"] == "percent"

@@ -1,0 +1,272 @@
+"""Real-time deformation: exact condensation, the on-disk cache, probe-path frames.
+
+The reference for every condensed result is a full :class:`fem.FEM` solve of the same
+patch on the same mesh: the condensation is exact within the discrete model, so the
+two must agree to round-off (asserted at 1e-8 relative, as issue 8 asks).
+"""
+
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import phantoms as ph
+import scatterers
+from fem import FEM, MeshSizes
+from fem import cache as fem_cache
+from fem.condensed import ProbeResponse
+from fem.condensed_build import (
+    FACTORISATIONS,
+    FixedAxesVolume,
+    FootprintSet,
+    band_nodes,
+    footprint_axes,
+)
+from sonofem import realtime
+
+pytestmark = pytest.mark.filterwarnings(
+    # dolfinx 0.5.2's FFCx JIT leaves its cache file open while compiling a new form
+    "ignore:Exception ignored in.*libffcx:pytest.PytestUnraisableExceptionWarning"
+)
+
+SIZES = MeshSizes(h_min_mm=1.0, h_max_mm=4.0, growth=1.8)
+OFFSETS_MM = (-2.0, -1.0, 0.0, 1.0, 2.0)  # the path the response is built for
+MAX_DEPTH_MM = 1.5
+
+
+def small_scene(inclusion_kpa=150.0, background_kpa=30.0):
+    """A 16 mm cube with a stiffer 4 mm cube below the probe; zone 6 x 1 x 8 mm."""
+    grid = ph.Grid((16.0, 16.0, 16.0), 1.0, 8)
+    inclusion = ph.GeomObject("Cube", (8.0, 11.0, 8.0), 4.0, value=3.0,
+                              youngs_modulus_kpa=inclusion_kpa, poisson_ratio=0.45,
+                              name="inclusion")
+    phantom = ph.Phantom((inclusion,), grid.dimension_mm, ph.Background(1.0, background_kpa, 0.45))
+    zone = ph.AcquisitionZone(6.0, 1.0, 8.0, (8.0, 16.0, 8.0), -90.0, (0.0, 0.0, 1.0))
+    return ph.Scene(grid, zone, phantom, indentation_mm=1.0,
+                    fem=ph.FemSettings(element="P2", symmetry=False))
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("sonofem_cache")
+
+
+@pytest.fixture(scope="module")
+def response(cache_dir):
+    return realtime.probe_response(small_scene(), OFFSETS_MM, max_depth_mm=MAX_DEPTH_MM,
+                                   sizes=SIZES, cache_dir=cache_dir)
+
+
+def full_solve(scene, response, centre_xz, depth_mm):
+    """The same patch solved directly (Dirichlet condition on the footprint) on the same mesh."""
+    fps = FootprintSet((centre_xz,), *response.footprint_mm, response.lateral_axis)
+    probe = fps.probe(centre_xz, scene.grid.dimension_mm[1])
+    volume = FixedAxesVolume(scene.grid, scene.phantom, probe, SIZES, response.axes_mm)
+    model = FEM(volume, element="P2", contact="frictionless", solver="mumps")
+    try:
+        return model.solve(depth_mm)
+    finally:
+        model.release()
+
+
+def test_small_scene_geometry():
+    # sanity of the test scene itself: zone inside the block, probe on the top face
+    scene = small_scene()
+    corners = scene.zone.corners_mm()
+    np.testing.assert_allclose(corners.min(0), [7.5, 8.0, 5.0], atol=1e-12)
+    np.testing.assert_allclose(corners.max(0), [8.5, 16.0, 11.0], atol=1e-12)
+
+
+def test_band_nodes_through_every_edge():
+    # edges 0, 0.5, 1.75 with h_min 0.5: 0-0.5 one step, 0.5-1.75 three steps of 5/12 mm
+    x = band_nodes([0.0, 0.5, 1.75], 0.5)
+    np.testing.assert_allclose(x, [0.0, 0.5, 0.5 + 1.25 / 3, 0.5 + 2.5 / 3, 1.75], atol=1e-12)
+
+
+def test_footprint_axes_put_every_footprint_edge_on_a_node():
+    scene = small_scene()
+    centres = realtime.footprint_centres(scene, OFFSETS_MM)
+    fps = FootprintSet(tuple(centres), 6.0, 1.0, 2)
+    axes = footprint_axes(scene.grid, scene.phantom, fps, SIZES)
+    # lateral edges at 8 +- 3 + offset: 3..7 and 9..13 every 1 mm (all on nodes, exactly
+    # the band nodes); elevation edges 7.5 and 8.5
+    for edge in [3.0, 4.0, 5.0, 6.0, 7.0, 9.0, 10.0, 11.0, 12.0, 13.0]:
+        assert np.abs(axes[2] - edge).min() < 1e-12
+    for edge in (7.5, 8.5):
+        assert np.abs(axes[0] - edge).min() < 1e-12
+    band = axes[2][(axes[2] >= 3.0 - 1e-12) & (axes[2] <= 13.0 + 1e-12)]
+    np.testing.assert_allclose(np.diff(band), 1.0, rtol=1e-12)  # uniform, = h_min here
+
+
+@pytest.mark.parametrize("offset_mm, depth_mm", [(0.0, 1.0), (1.0, 1.5), (-2.0, 0.7)])
+def test_condensed_patch_equals_full_solve(response, offset_mm, depth_mm):
+    # reference: full FEM solve of the same patch on the same mesh (exact in the
+    # discrete model: agreement to round-off, asserted at 1e-8 relative)
+    scene = small_scene()
+    centre = realtime.footprint_centres(scene, [offset_mm])[0]
+    condensed = response.deformation(centre, depth_mm, zone_width_mm=scene.zone.width_mm)
+    reference = full_solve(scene, response, centre, depth_mm)
+    points = scatterers.extract(scene.grid, realtime.zone_at(scene, centre)).positions_mm
+    assert len(points) > 300
+    u_ref = reference.displacement_at(points)
+    u = condensed.displacement_at(points)
+    rel = np.abs(u - u_ref).max() / np.abs(u_ref).max()
+    assert rel < 1e-8
+    assert condensed.reaction_force_n == pytest.approx(reference.reaction_force_n, rel=1e-8)
+    assert reference.reaction_force_n > 0.05  # a real push (about 0.2 N here), not zero = zero
+
+
+def test_off_centre_patch_is_asymmetric(response):
+    # the off-centre footprint (offset +2 mm) sees the stiff inclusion off its axis: the
+    # lateral displacement is not odd about the footprint centre (more than 1 % of u_y)
+    scene = small_scene()
+    centre = realtime.footprint_centres(scene, [2.0])[0]
+    d = response.deformation(centre, 1.0)
+    p = np.array([[8.0, 14.0, centre[1] - 2.0], [8.0, 14.0, centre[1] + 2.0]])
+    u = d.displacement_at(p)
+    assert abs(u[0, 2] + u[1, 2]) > 0.01 * abs(u[0, 1])
+
+
+def test_cache_is_reused_without_factorisation(response, cache_dir):
+    # second build of the same scene and path: read from disk, no factorisation
+    assert response.cache_path.is_file()
+    before = FACTORISATIONS["count"]
+    again = realtime.probe_response(small_scene(), OFFSETS_MM, max_depth_mm=MAX_DEPTH_MM,
+                                    sizes=SIZES, cache_dir=cache_dir)
+    assert again.from_cache and again.key == response.key
+    assert FACTORISATIONS["count"] == before
+    np.testing.assert_array_equal(again.compliance, response.compliance)
+    centre = realtime.footprint_centres(small_scene(), [1.0])[0]
+    f0 = response.deformation(centre, 1.0).reaction_force_n
+    assert again.deformation(centre, 1.0).reaction_force_n == pytest.approx(f0, rel=1e-14)
+
+
+def test_changed_youngs_modulus_invalidates_the_cache(response, cache_dir):
+    # every E doubled: a new key, a new factorisation, and (linear elasticity) exactly
+    # twice the force for the same depth with the same displacement
+    stiffer = small_scene(inclusion_kpa=300.0, background_kpa=60.0)
+    before = FACTORISATIONS["count"]
+    other = realtime.probe_response(stiffer, OFFSETS_MM, max_depth_mm=MAX_DEPTH_MM,
+                                    sizes=SIZES, cache_dir=cache_dir)
+    assert not other.from_cache and other.key != response.key
+    assert FACTORISATIONS["count"] == before + 1
+    centre = realtime.footprint_centres(stiffer, [0.0])[0]
+    f1 = response.deformation(centre, 1.0).reaction_force_n
+    f2 = other.deformation(centre, 1.0).reaction_force_n
+    assert f2 == pytest.approx(2.0 * f1, rel=1e-9)
+
+
+def test_a_file_for_another_scene_is_never_read(response, tmp_path):
+    # another scene's file put under this scene's name (its stored key differs): it is
+    # ignored and the response recomputed, equal to a fresh computation to round-off
+    scene = small_scene(inclusion_kpa=151.0)
+    centre = realtime.footprint_centres(scene, [0.0])[0]
+    fresh = ProbeResponse.for_scene(scene, [centre], max_depth_mm=0.5, sizes=SIZES,
+                                    use_cache=False)
+    target = fem_cache.entry_path(fresh.key, tmp_path)
+    shutil.copy(response.cache_path, target)  # wrong content under the right name
+    assert fem_cache.load(target, fresh.key) is None
+    again = ProbeResponse.for_scene(scene, [centre], max_depth_mm=0.5, sizes=SIZES,
+                                    cache_dir=tmp_path)
+    assert not again.from_cache
+    f_fresh = fresh.deformation(centre, 0.5).reaction_force_n
+    assert again.deformation(centre, 0.5).reaction_force_n == pytest.approx(f_fresh, rel=1e-12)
+    assert fem_cache.load(target, fresh.key) is not None  # the wrong file was replaced
+
+
+def test_truncated_cache_file_is_a_miss(tmp_path):
+    path = tmp_path / "probe_response_x.h5"
+    path.write_bytes(b"not an hdf5 file")
+    assert fem_cache.load(path, "x") is None
+
+
+def test_cache_key_sees_every_change():
+    base = {"axes": [np.linspace(0, 1, 5)], "element": "P2"}
+    k = fem_cache.cache_key(base)
+    assert fem_cache.cache_key(dict(base)) == k
+    changed = {"axes": [np.linspace(0, 1, 5) + 1e-15], "element": "P2"}
+    assert fem_cache.cache_key(changed) != k
+    assert fem_cache.cache_key({**base, "element": "P1"}) != k
+
+
+def test_patch_outside_the_precomputed_surface_is_an_error(response):
+    scene = small_scene()
+    with pytest.raises(ph.SceneError, match="outside the precomputed surface"):
+        response.deformation(realtime.footprint_centres(scene, [3.0])[0], 1.0)
+
+
+def test_position_off_the_mesh_nodes_is_an_error(response):
+    scene = small_scene()
+    with pytest.raises(ph.SceneError, match="not a mesh node"):
+        response.deformation(realtime.footprint_centres(scene, [0.5])[0], 1.0)
+
+
+def test_depth_beyond_the_precomputed_one_is_an_error(response):
+    scene = small_scene()
+    with pytest.raises(ph.SceneError, match="max_depth_mm"):
+        response.deformation(realtime.footprint_centres(scene, [0.0])[0], MAX_DEPTH_MM + 0.1)
+
+
+def test_field_outside_the_region_raises(response):
+    scene = small_scene()
+    d = response.deformation(realtime.footprint_centres(scene, [0.0])[0], 1.0)
+    with pytest.raises(ValueError, match="outside the precomputed region"):
+        d.displacement_at([[1.0, 1.0, 8.0]])  # in the block, far below the zone
+    assert np.isnan(d.displacement_at([[8.0, 17.0, 8.0]])).all()  # above the block: NaN
+
+
+def test_path_frames_are_coherent(response):
+    # neighbouring positions overlap by 5 of 6 mm: the scatterers they share have the
+    # same identity and amplitude (fixed per-cell streams), and at depth 0 the same place
+    scene = small_scene()
+    reference = realtime.probe_path_frames(scene, [0.0, 1.0], 0.0, response=response)
+    deformed = realtime.probe_path_frames(scene, [0.0, 1.0], 1.0, response=response)
+    for frames, same_place in ((reference, True), (deformed, False)):
+        a, b = frames[0].scatterers, frames[1].scatterers
+        ida = a.cell_index * 1000 + a.sample_index
+        idb = b.cell_index * 1000 + b.sample_index
+        common, ia, ib = np.intersect1d(ida, idb, return_indices=True)
+        assert len(common) > 0.7 * min(len(a), len(b))
+        np.testing.assert_array_equal(a.amplitudes[ia], b.amplitudes[ib])
+        if same_place:
+            np.testing.assert_array_equal(a.positions_mm[ia], b.positions_mm[ib])
+    assert deformed[0].image.bmode_db.shape == (150, 120)
+    # the zone follows the probe down by the depth (footprint centre moves by -d in y)
+    assert deformed[1].zone.position_mm[1] == pytest.approx(15.0, abs=1e-9)
+
+
+def test_depth_frames_scale_linearly(response):
+    # one patch solve for the whole depth sequence: force proportional to depth
+    frames = realtime.depth_frames(small_scene(), [0.0, 0.5, 1.0], response=response)
+    assert frames[0].force_n is None
+    assert frames[2].force_n == pytest.approx(2.0 * frames[1].force_n, rel=1e-12)
+    assert frames[1].deformation.unit is frames[2].deformation.unit
+
+
+def test_positions_as_pairs_and_bad_shapes():
+    scene = small_scene()
+    assert realtime.footprint_centres(scene, [(8.0, 9.0)]) == [(8.0, 9.0)]
+    assert realtime.footprint_centres(scene, [1.0]) == [(8.0, 9.0)]
+    with pytest.raises(ph.SceneError, match="positions"):
+        realtime.footprint_centres(scene, np.zeros((2, 3)))
+
+
+def test_element_th_is_refused():
+    scene = small_scene()
+    scene = replace(scene, fem=replace(scene.fem, element="TH"))
+    with pytest.raises(ph.SceneError, match="P1 and P2"):
+        realtime.probe_response(scene, [0.0], max_depth_mm=1.0, sizes=SIZES, use_cache=False)
+
+
+def test_plan_estimate_matches_the_response(response):
+    # the estimate (no dolfinx solve) predicts the sizes the precomputation produced
+    from fem.condensed import plan_response
+
+    scene = small_scene()
+    plan = plan_response(scene, realtime.footprint_centres(scene, OFFSETS_MM),
+                         max_depth_mm=MAX_DEPTH_MM, sizes=SIZES)
+    est = plan.estimate()
+    assert est["dofs"] == response.dofs
+    assert est["top_dofs"] == response.compliance.shape[0]
+    assert est["bytes"] == response.nbytes
