@@ -68,6 +68,37 @@ print(json.dumps({
 """
 
 
+MPI_WORKER = r"""
+import json, sys, time
+from dataclasses import replace
+from mpi4py import MPI
+import numpy as np
+import fem, phantoms
+scene = phantoms.load_scene(sys.argv[2])
+scene = replace(scene, fem=replace(scene.fem, symmetry=sys.argv[1] == "1"))
+fem.solve(scene, depth_mm=2.5)  # JIT warm-up
+times = []
+for _ in range(int(sys.argv[3])):
+    MPI.COMM_WORLD.Barrier()
+    start = time.perf_counter()
+    d = fem.solve(scene, depth_mm=2.5)
+    times.append(MPI.COMM_WORLD.allreduce(time.perf_counter() - start, op=MPI.MAX))
+if MPI.COMM_WORLD.rank == 0:
+    print(json.dumps({"dofs": d.dofs, "times": times, "force": d.reaction_force_n}))
+"""
+
+
+def run_mpi(symmetry, repeats):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1",
+               OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    out = subprocess.run(
+        ["mpirun", "-n", "2", sys.executable, "-c", MPI_WORKER, "1" if symmetry else "0",
+         str(SCENE), str(repeats)],
+        capture_output=True, text=True, env=env, check=True, cwd=ROOT,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def machine() -> str:
     cpu = "unknown"
     for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -96,6 +127,7 @@ def main():
     args = parser.parse_args()
     ref = np.load(REFERENCE)
     u_ref, f_ref = ref["homogeneous_displacement_mm"], float(ref["homogeneous_force_n"])
+    sys.path.insert(0, str(ROOT))
     from fem import presets
 
     header = ("| element | preset (h_min / h_max / g mm) | model | dofs | wall time s | "
@@ -120,6 +152,14 @@ def main():
                        f"min det(I + grad u) = {r['min_jacobian']:.2f}; depth sweep of 9 "
                        f"depths by `scaled`: {1e3 * r['sweep_s']:.1f} ms")
         print(row, f"  [{time.perf_counter() - start:.0f} s; {details[-1]}]", flush=True)
+    mpi_lines = []
+    for symmetry in (True, False):
+        r = run_mpi(symmetry, args.repeats)
+        line = (f"- `mpirun -n 2`, P2 balanced, {'quarter' if symmetry else 'full'} model: "
+                f"{r['dofs']:,} dofs, {np.median(r['times']):.2f} s (median of {args.repeats}), "
+                f"force {r['force']:.6f} N")
+        mpi_lines.append(line)
+        print(line, flush=True)
     text = "\n".join([
         "# Benchmark: fem (deformation model)",
         "",
@@ -128,7 +168,8 @@ def main():
         "filling the acquisition zone, against P2 on the quarter model with h_min 0.2 mm",
         f"({int(ref['homogeneous_dofs']):,} dofs, reference force {f_ref:.4f} N), itself within "
         f"{1e3 * float(ref['homogeneous_convergence_mm']):.0f} um of the next coarser level",
-        "(`benchmarks/bench_fem_reference.py`). Wall time: median of "
+        "(`benchmarks/bench_fem_reference.py`; an independently graded 533k-dof P2 solution",
+        "agreed with it within 10 um, RMS 0.6 um). Wall time: median of "
         f"{args.repeats} runs of `fem.solve` (mesh, assembly, MUMPS factorisation, solve,",
         "gather), JIT cached, one process; peak memory: max RSS of that process.",
         "1M-point eval: `Deformation.displacement_at` on 10^6 random points (median of 5).",
@@ -139,6 +180,10 @@ def main():
         f" --repeats {args.repeats}`",
         "",
         *rows,
+        "",
+        "Under MPI (same scene and timing, 2 ranks on the 2 cores):",
+        "",
+        *mpi_lines,
         "",
         "Steps of the last timed run (seconds) per configuration:",
         "",

@@ -19,15 +19,18 @@ zone as ``<scene>_convergence_mm``, the evidence that FINE is converged.
 from __future__ import annotations
 
 import gc
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-import phantoms
-from fem import api
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run as a script from anywhere
+
+import phantoms  # noqa: E402
+from fem import api  # noqa: E402
+
 OUT = ROOT / "tests" / "data" / "fem_reference_thesis.npz"
 SCENES = {
     "homogeneous": "thesis_homogeneous.json",
@@ -94,9 +97,7 @@ def reference_scene(name):
 def reference_locking():
     """Bonded 10 mm cube, nu = 0.499: Taylor-Hood force ratio on a uniform 1/3 mm mesh."""
     import json
-    import sys
 
-    sys.path.insert(0, str(ROOT))
     from fem.presets import MeshSizes
     from tests.test_fem import _bonded_cube_ratio
 
@@ -116,11 +117,13 @@ def main(argv):
     if "--locking" in argv:
         reference_locking()
         return
-    for name in argv or list(SCENES):
+    if not argv:  # `make bench` runs every bench_*.py: this one takes ~15 min and 14 GB
+        print("bench_fem_reference: pass scene names (" + " ".join(SCENES) + ") or --locking "
+              "to regenerate tests/data/fem_reference_*; nothing done")
+        return
+    for name in argv:
         reference_scene(name)
 
 
 if __name__ == "__main__":
-    import sys
-
     main(sys.argv[1:])

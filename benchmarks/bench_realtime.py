@@ -42,7 +42,9 @@ def _check(scene, response, centre, depth_mm, sizes):
 
     fps = FootprintSet((centre,), *response.footprint_mm, response.lateral_axis)
     probe = fps.probe(centre, scene.grid.dimension_mm[1])
-    volume = FixedAxesVolume(scene.grid, scene.phantom, probe, sizes, response.axes_mm)
+    volume = FixedAxesVolume(scene.grid, scene.phantom, probe, sizes, response.axes_mm,
+                             mirror_xz_mm=response.mirror_xz_mm,
+                             symmetry_planes=response.symmetry_planes)
     model = FEM(volume, element=response.element, contact=response.contact)
     full = model.solve(depth_mm)
     model.release()
@@ -125,13 +127,17 @@ def main(argv=None):
     baseline = []
     for _ in range(max(1, args.repeats // 2)):
         start = time.perf_counter()
-        pipeline.simulate(scene, depth_mm=args.depth_mm)
+        full_frame = pipeline.simulate(scene, depth_mm=args.depth_mm)
         baseline.append(time.perf_counter() - start)
+    centre0 = realtime.footprint_centres(scene, [0.0])[0]
+    force_here = again.deformation(centre0, args.depth_mm).reaction_force_n
 
     print()
     print("| step | value |")
     print("|---|---:|")
-    print(f"| full model dofs (no symmetry, footprint band) | {response.dofs:,} |")
+    planes = ", ".join(f"{'xyz'[a]} = {c:g} mm" for a, c in response.symmetry_planes.items())
+    print(f"| model dofs (footprint band; mirror plane: {planes or 'none'}) | "
+          f"{response.dofs:,} |")
     print(f"| condensed top dofs / Z rows | {response.compliance.shape[0]} / "
           f"{np.prod(response._z.shape) // response.compliance.shape[0]:,} |")
     print(f"| precompute, cold (mesh + assemble + factorise + columns + write) | {cold_s:.1f} s |")
@@ -150,6 +156,8 @@ def main(argv=None):
           f"{_median_ms(depth_times):.1f} ms |")
     print(f"| baseline: pipeline.simulate, full solve per frame | {_median_ms(baseline):.0f} ms |")
     print(f"| frames per second along the path | {1.0 / np.median(rows[:, 0]):.0f} |")
+    print(f"| force at the scene's position: condensed / pipeline (its own quarter mesh) | "
+          f"{force_here:.4f} / {full_frame.force_n:.4f} N |")
     if args.check:
         u_err, f_err = _check(scene, again, centres[1], args.depth_mm, sizes)
         print(f"| condensed vs full solve at {centres[1]} mm: max rel. displacement / force "

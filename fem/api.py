@@ -88,7 +88,9 @@ def solve(scene: Scene, *, depth_mm=None, force_n=None, comm=MPI.COMM_WORLD) -> 
         take, a depth beyond the block or a failed solve.
     """
     if depth_mm is not None and force_n is not None:
-        raise SceneError("give either depth_mm or force_n, not both", "Indentation")
+        if depth_mm and force_n:
+            raise SceneError("give either depth_mm or force_n, not both", "Indentation")
+        depth_mm, force_n = (depth_mm, None) if depth_mm else (None, force_n)
     if depth_mm is None and force_n is None:
         depth_mm, force_n = scene.indentation_mm, scene.force_n
         if depth_mm is not None and force_n is not None:

@@ -19,7 +19,7 @@ import numpy as np
 
 from phantoms.atomic import atomic_path
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Bumped whenever the stored layout or the meaning of an array changes."""
 
 ENV_VAR = "SONOFEM_CACHE_DIR"

@@ -26,6 +26,8 @@ import numpy as np
 from scipy import linalg
 
 from fem import cache, presets
+from fem.condensed_build import FixedAxesVolume, compute_columns, mirror_reflect
+from fem.condensed_plan import MARGIN_PER_MM_DEPTH, ResponsePlan, plan_response
 from fem.lattice import TensorField
 from fem.model import ELEMENT_DEGREE, check_depth
 from fem.probe import Probe
@@ -33,17 +35,6 @@ from phantoms.errors import SceneError
 from phantoms.scene import Scene
 
 _TOL_MM = 1e-7
-
-MARGIN_PER_MM_DEPTH = (0.6, 1.3, 0.2)
-"""Region margin per mm of the deepest indentation along (lateral, depth, elevation).
-
-The scatterer update grows the zone by the largest displacement along each axis
-(plus up to 25 % when it meets more): at most the depth itself along the probe
-axis; in the thesis scene (P2, nu = 0.49) 0.12 per mm of depth along elevation
-and 0.17-0.54 laterally (the larger values from the free side face next to an
-off-centre footprint, which the block clips). A field that needs more than the
-region raises rather than being cut.
-"""
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,6 +57,8 @@ class UnitPatch:
         Largest nodal |u_x|, |u_y|, |u_z| on the slab per mm of depth.
     element : str
     dofs : int
+    symmetry_planes : dict of int to float
+        World axis -> plane (mm) of the cut model; the field is mirrored about it.
     timings : dict of str to float
         ``patch_solve_s`` (Cholesky of ``G_SS``), ``superpose_s`` (``Z[:, S] f``).
     """
@@ -78,6 +71,7 @@ class UnitPatch:
     max_abs_unit_mm: np.ndarray
     element: str
     dofs: int
+    symmetry_planes: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
 
@@ -143,7 +137,15 @@ class PatchDeformation:
             field there is unknown, never guessed).
         """
         p = np.asarray(points_mm, float).reshape(-1, 3)
-        u = self.unit.field.evaluate(p)
+        folded, signs = p.copy(), None
+        for axis, plane in self.unit.symmetry_planes.items():  # mirror into the cut model
+            below = folded[:, axis] < plane
+            folded[below, axis] = 2.0 * plane - folded[below, axis]
+            signs = np.ones_like(p) if signs is None else signs
+            signs[below, axis] = -1.0
+        u = self.unit.field.evaluate(folded)
+        if signs is not None:
+            u *= signs
         missing = np.isnan(u[:, 0])
         if missing.any():
             lo = np.array([a[0] for a in self.unit.field.axes_mm]) - 1e-9
@@ -172,138 +174,9 @@ class PatchDeformation:
 class _SlabField(TensorField):
     """A TensorField on part of the block that remembers the whole block's size."""
 
-    def __init__(self, axes_mm, degree, values, block_mm):
-        super().__init__(axes_mm, degree, values)
+    def __init__(self, axes_mm, degree, values, block_mm, reflect=None):
+        super().__init__(axes_mm, degree, values, reflect=reflect)
         self.block_mm = np.asarray(block_mm, float)
-
-
-def _region_boxes(axes_mm, lo_mm, hi_mm) -> np.ndarray:
-    """(3, 2) first box and one past the last box covering ``[lo_mm, hi_mm]`` per axis."""
-    out = []
-    for a, lo, hi in zip(axes_mm, lo_mm, hi_mm, strict=True):
-        k0 = int(np.clip(np.searchsorted(a, lo + 1e-9, side="right") - 1, 0, len(a) - 2))
-        k1 = int(np.clip(np.searchsorted(a, hi - 1e-9, side="left"), k0 + 1, len(a) - 1))
-        out.append((k0, k1))
-    return np.array(out, dtype=np.int64)
-
-
-def zone_region_mm(scene: Scene, centres_mm, max_depth_mm: float, lateral_axis: int):
-    """(2, 3) world box the zone's scatterers can come from, for every centre and depth.
-
-    The zone at every footprint centre, moved down by ``max_depth_mm`` and grown by
-    :data:`MARGIN_PER_MM_DEPTH` times ``max_depth_mm``, clipped to the block.
-    """
-    zone = scene.zone
-    top = float(scene.grid.dimension_mm[1])
-    corners = []
-    for x, z in centres_mm:
-        offset = np.array([x, top, z]) - np.asarray(zone.position_mm, float)
-        corners.append(zone.moved(offset).corners_mm())
-    corners = np.concatenate(corners)
-    lo, hi = corners.min(0), corners.max(0)
-    lat_m, depth_m, elev_m = (f * max_depth_mm for f in MARGIN_PER_MM_DEPTH)
-    margin = np.zeros(3)
-    margin[lateral_axis], margin[1], margin[2 - lateral_axis] = lat_m, depth_m, elev_m
-    lo = lo - margin - np.array([0.0, max_depth_mm, 0.0])
-    hi = hi + margin
-    dim = np.asarray(scene.grid.dimension_mm, float)
-    return np.array([np.clip(lo, 0, dim), np.clip(hi, 0, dim)])
-
-
-@dataclass(frozen=True, eq=False)
-class ResponsePlan:
-    """What a :class:`ProbeResponse` will be computed on (no dolfinx needed).
-
-    Attributes
-    ----------
-    resolved : fem.presets.Resolved
-        The scene's FEM settings.
-    sizes : fem.MeshSizes
-    footprints : fem.condensed_build.FootprintSet
-    axes_mm : tuple of 3 ndarray
-        Mesh node coordinates with the footprint band.
-    top_box_mm : (2, 3) ndarray
-        Box enclosing every footprint on the top face.
-    region_boxes : (3, 2) ndarray of int
-        Box ranges of the region where the displacement is kept.
-    max_depth_mm : float
-    """
-
-    resolved: object
-    sizes: object
-    footprints: object
-    axes_mm: tuple
-    top_box_mm: np.ndarray
-    region_boxes: np.ndarray
-    max_depth_mm: float
-
-    def description(self, phantom) -> dict:
-        """Everything the response depends on, for :func:`fem.cache.cache_key`."""
-        import dolfinx
-
-        from fem.condensed_build import cell_materials
-
-        fps = self.footprints
-        return {
-            "what": "ProbeResponse", "axes": [np.asarray(a) for a in self.axes_mm],
-            "materials": cell_materials(self.axes_mm, phantom),
-            "element": self.resolved.element, "contact": self.resolved.contact,
-            "bottom": "clamped", "lateral_axis": fps.lateral_axis,
-            "footprint": [fps.width_mm, fps.elevation_mm], "centres": np.asarray(fps.centres_mm),
-            "top_box": self.top_box_mm, "region_boxes": self.region_boxes,
-            "max_depth_mm": self.max_depth_mm, "dolfinx": dolfinx.__version__,
-        }
-
-    def estimate(self) -> dict:
-        """Sizes of the precomputation before doing it.
-
-        Returns
-        -------
-        dict
-            ``dofs`` (full model), ``top_dofs`` (columns), ``region_values`` (rows of
-            ``Z``) and ``bytes`` (``Z`` and ``G`` in float64).
-        """
-        d = ELEMENT_DEGREE[self.resolved.element]
-        lattice = TensorField.lattice_axes(self.axes_mm, d)
-        lo, hi = self.top_box_mm
-        n_top = 1
-        for axis in (0, 2):
-            a = lattice[axis]
-            n_top *= int(((a >= lo[axis] - _TOL_MM) & (a <= hi[axis] + _TOL_MM)).sum())
-        n_top *= 1 if self.resolved.contact == "frictionless" else 3
-        region = 3 * int(np.prod([d * (b1 - b0) + 1 for b0, b1 in self.region_boxes]))
-        return {"dofs": 3 * int(np.prod([len(a) for a in lattice])), "top_dofs": n_top,
-                "region_values": region, "bytes": 8 * (region * n_top + n_top**2)}
-
-
-def plan_response(scene: Scene, centres_mm, *, max_depth_mm: float, sizes=None) -> ResponsePlan:
-    """Mesh, footprints and region of the response for ``centres_mm`` (see ProbeResponse).
-
-    Raises
-    ------
-    phantoms.SceneError
-        For element TH, no centre, a footprint off the top face, a bad depth.
-    """
-    from fem.condensed_build import FootprintSet, footprint_axes
-
-    resolved = presets.resolve(scene.fem)
-    if resolved.element not in ("P1", "P2"):
-        raise SceneError(f"the real-time response supports elements P1 and P2, not "
-                         f"{resolved.element!r}; set FEM.Element to \"P2\"", "FEM.Element")
-    check_depth(max_depth_mm, scene.grid.dimension_mm[1], "max_depth_mm")
-    sizes = sizes or resolved.sizes
-    zone_probe = Probe.from_zone(scene.zone, scene.grid, resolved.footprint_mm)
-    lat = zone_probe.lateral_axis
-    xz = np.asarray(centres_mm, float).reshape(-1, 2)
-    centres = tuple((float(x), float(z)) for x, z in xz)
-    if not centres:
-        raise SceneError("give at least one footprint centre (x, z) in mm", "positions_mm")
-    fps = FootprintSet(centres, zone_probe.width_mm, zone_probe.elevation_mm, lat)
-    axes = footprint_axes(scene.grid, scene.phantom, fps, sizes)
-    top_box = fps.bounds_mm(float(scene.grid.dimension_mm[1]))
-    region = zone_region_mm(scene, centres, float(max_depth_mm), lat)
-    boxes = _region_boxes(axes, region[0], region[1])
-    return ResponsePlan(resolved, sizes, fps, axes, top_box, boxes, float(max_depth_mm))
 
 
 class ProbeResponse:
@@ -354,12 +227,19 @@ class ProbeResponse:
         self.footprint_mm = (float(attrs["width_mm"]), float(attrs["elevation_mm"]))
         self.max_depth_mm = float(attrs["max_depth_mm"])
         self.dofs = int(attrs["dofs"])
+        self.scene_sha256 = str(attrs["scene_sha256"])
+        self._checked_scene = None
         self.degree = ELEMENT_DEGREE[self.element]
         self.timings = {k: float(attrs[k]) for k in attrs if k.endswith("_s")}
         self._region_axes = [a[b0 : b1 + 1] for a, (b0, b1) in zip(self.axes_mm,
                                                                    self.region_boxes, strict=True)]
-        top_box = np.asarray(arrays["top_box_mm"], float)
-        self.top_box_mm = top_box
+        self.top_box_mm = np.asarray(arrays["top_box_mm"], float)
+        self.mirror_xz_mm = tuple(float(v) for v in arrays["mirror_xz_mm"])
+        self.symmetry_planes = {int(a): float(c) for a, c in
+                                np.asarray(arrays["symmetry_planes"]).reshape(-1, 2)}
+        reflect = mirror_reflect(self.axes_mm, self.mirror_xz_mm)
+        self._region_reflect = [r[b0:b1] for r, (b0, b1) in zip(reflect, self.region_boxes,
+                                                                 strict=True)]
 
     # -- construction ---------------------------------------------------------------------
 
@@ -402,6 +282,7 @@ class ProbeResponse:
                 return cls(arrays, attrs, key=key, from_cache=True, cache_path=path)
         arrays, attrs = _precompute(scene, plan)
         attrs["max_depth_mm"] = float(max_depth_mm)
+        attrs["scene_sha256"] = plan.scene_fingerprint(scene)
         if use_cache:
             start = time.perf_counter()
             cache.save(path, key, arrays, attrs)
@@ -429,7 +310,10 @@ class ProbeResponse:
                     f"[{self.top_box_mm[0, axis]:g}, {self.top_box_mm[1, axis]:g}] mm; include "
                     "this position when building the ProbeResponse", "positions_mm")
             a = self.axes_mm[axis]
-            for edge in (lo[axis], hi[axis]):
+            # a mirror plane is a footprint's centre line (the top box is one footprint
+            # wide across it): only the edge above it is meshed
+            plane = self.symmetry_planes.get(axis)
+            for edge in (lo[axis], hi[axis]) if plane is None else (hi[axis],):
                 if np.abs(a - edge).min() > _TOL_MM:
                     raise SceneError(
                         f"footprint at (x, z) = ({x:g}, {z:g}) mm has an edge at {name} = "
@@ -506,14 +390,17 @@ class ProbeResponse:
             if needed <= margin:
                 break
             margin = needed
-        axes = list(self._region_axes)
+        axes, reflect = list(self._region_axes), list(self._region_reflect)
         axes[self.lateral_axis] = axes[self.lateral_axis][k0 : k1 + 1]
-        slab = _SlabField(axes, self.degree, values, self.block_mm)
+        reflect[self.lateral_axis] = reflect[self.lateral_axis][k0:k1]
+        slab = _SlabField(axes, self.degree, values, self.block_mm, reflect)
         timings["superpose_s"] = time.perf_counter() - start
         return UnitPatch(
             centre_mm=tuple(float(v) for v in probe.centre_mm), forces_n=forces, patch=cols,
-            field=slab, stiffness_n_per_mm=float(-forces[comps == 1].sum()),
-            max_abs_unit_mm=umax, element=self.element, dofs=self.dofs, timings=timings,
+            field=slab, stiffness_n_per_mm=float(-forces[comps == 1].sum())
+            * 2 ** len(self.symmetry_planes),  # the mirrored parts push too
+            max_abs_unit_mm=umax, element=self.element, dofs=self.dofs,
+            symmetry_planes=dict(self.symmetry_planes), timings=timings,
         )
 
     def deformation(self, centre_xz_mm, depth_mm: float, **kwargs) -> PatchDeformation:
@@ -528,6 +415,29 @@ class ProbeResponse:
         self.check_depth(depth_mm)
         return PatchDeformation(self.unit_patch(centre_xz_mm, **kwargs), float(depth_mm))
 
+    def check_scene(self, scene: Scene) -> None:
+        """Raise :class:`phantoms.SceneError` unless ``scene`` is the one this was built for.
+
+        Compares the materials of every cell of this mesh, the element, contact, block
+        and zone shape (not the probe path or imaging settings); remembers the last
+        scene checked.
+        """
+        if self._checked_scene is scene:
+            return
+        plan = ResponsePlan(presets.resolve(scene.fem), None, None, self.axes_mm,
+                            self.top_box_mm, self.region_boxes, self.max_depth_mm,
+                            dict(self.symmetry_planes))
+        try:
+            same = plan.scene_fingerprint(scene) == self.scene_sha256
+        except SceneError:
+            same = False
+        if not same:
+            raise SceneError(
+                "this probe response was computed for another scene (materials, element, "
+                "contact, block or zone differ): build it for this scene with "
+                "sonofem.realtime.probe_response(scene, ...)", "ProbeResponse")
+        self._checked_scene = scene
+
     def check_depth(self, depth_mm: float) -> None:
         """Raise :class:`phantoms.SceneError` unless ``0 <= depth_mm <= max_depth_mm``."""
         check_depth(depth_mm, float(self.block_mm[1]))
@@ -539,13 +449,12 @@ class ProbeResponse:
 
 def _precompute(scene: Scene, plan: ResponsePlan):
     """Arrays and attributes of a new response (the dolfinx part)."""
-    from fem.condensed_build import FixedAxesVolume, compute_columns
-
     start = time.perf_counter()
     fps, axes, sizes, resolved = plan.footprints, plan.axes_mm, plan.sizes, plan.resolved
     top_box, boxes = plan.top_box_mm, plan.region_boxes
     top = float(scene.grid.dimension_mm[1])
-    volume = FixedAxesVolume(scene.grid, scene.phantom, fps.union_probe(scene.grid), sizes, axes)
+    volume = FixedAxesVolume(scene.grid, scene.phantom, fps.union_probe(scene.grid), sizes, axes,
+                             mirror_xz_mm=plan.mirror_xz_mm, symmetry_planes=plan.symmetry_planes)
     lat, elev = fps.lateral_axis, 2 - fps.lateral_axis
     components = (1,) if resolved.contact == "frictionless" else (0, 1, 2)
 
@@ -557,7 +466,11 @@ def _precompute(scene: Scene, plan: ResponsePlan):
         )
         order = np.lexsort((coords[on, elev], coords[on, lat]))  # lateral-major
         nodes = on[order]
-        return (3 * nodes[:, None] + np.asarray(components)).ravel()
+        values = (3 * nodes[:, None] + np.asarray(components)).ravel()
+        for axis, plane in plan.symmetry_planes.items():  # held at 0 by the plane already
+            held = (values % 3 == axis) & (np.abs(coords[values // 3, axis] - plane) < 1e-9)
+            values = values[~held]
+        return values
 
     columns, top_values, top_coords = compute_columns(volume, resolved.element, top_dofs, boxes,
                                                       lat)
@@ -566,6 +479,8 @@ def _precompute(scene: Scene, plan: ResponsePlan):
         "top_coords_mm": top_coords, "top_components": top_values % 3,
         "compliance": columns.compliance, "region_response": columns.region_response,
         "region_boxes": boxes, "top_box_mm": top_box,
+        "mirror_xz_mm": np.asarray(plan.mirror_xz_mm),
+        "symmetry_planes": np.array(sorted(plan.symmetry_planes.items()), float).reshape(-1, 2),
         "block_mm": np.asarray(scene.grid.dimension_mm, float),
     }
     attrs = {

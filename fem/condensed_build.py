@@ -99,27 +99,55 @@ def band_nodes(edges_mm, h_min_mm: float) -> np.ndarray:
     return np.concatenate(out)
 
 
-def footprint_axes(grid: Grid, phantom: Phantom, footprints: FootprintSet, sizes: MeshSizes):
+def footprint_axes(grid: Grid, phantom: Phantom, footprints: FootprintSet, sizes: MeshSizes,
+                   symmetry_planes=None):
     """Node coordinates along x, y, z for a probe that may sit on any of ``footprints``.
 
     The graded axes of :func:`fem.volume.build_axes` for the union of the footprints,
     with the nodes inside the union replaced by :func:`band_nodes` through every
     footprint edge, so each footprint's edges are mesh nodes.
 
+    Parameters
+    ----------
+    grid, phantom, footprints, sizes
+    symmetry_planes : dict of int to float, optional
+        World axis (0 or 2) -> plane (mm) through every footprint's centre: only the
+        side above the plane is meshed, with a node on it.
+
     Returns
     -------
     tuple of 3 ndarray
         Increasing node coordinates in mm along x, y, z.
     """
+    planes = dict(symmetry_planes or {})
     top = float(grid.dimension_mm[1])
-    axes = list(build_axes(grid, phantom, footprints.union_probe(grid), sizes))
+    symmetry = (0 in planes, 2 in planes)
+    axes = list(build_axes(grid, phantom, footprints.union_probe(grid), sizes, symmetry))
     for axis in (0, 2):
         edges = footprints.edges_mm(axis, top)
+        if axis in planes:
+            c = planes[axis]
+            edges = np.unique(np.concatenate([[c], edges[edges > c + _TOL_MM]]))
         band = band_nodes(edges, sizes.h_min_mm)
         a = axes[axis]
         outside = a[(a < edges[0] - _TOL_MM) | (a > edges[-1] + _TOL_MM)]
         axes[axis] = np.unique(np.concatenate([outside, band]))
     return tuple(axes)
+
+
+def mirror_reflect(axes_mm, mirror_xz_mm):
+    """Box layers with a mirrored Kuhn split for a mesh symmetric about planes x, z = c.
+
+    As :class:`fem.Volume` does about its probe's centre: along x and z, the boxes
+    whose midpoint lies below the plane are mirrored (none along y).
+
+    Returns
+    -------
+    tuple of 3 (n_i,) ndarray of bool
+    """
+    planes = (float(mirror_xz_mm[0]), -np.inf, float(mirror_xz_mm[1]))
+    return tuple(0.5 * (np.asarray(a)[1:] + np.asarray(a)[:-1]) < c
+                 for a, c in zip(axes_mm, planes, strict=True))
 
 
 class FixedAxesVolume(Volume):
@@ -132,31 +160,40 @@ class FixedAxesVolume(Volume):
         solve on this volume pushes.
     axes_mm : tuple of 3 ndarray
         Node coordinates along x, y, z (e.g. :func:`footprint_axes`).
+    mirror_xz_mm : (2,) float, optional
+        (x, z) of the planes the Kuhn split is mirrored about (:func:`mirror_reflect`);
+        default the probe's centre, as in :class:`fem.Volume`.
+    symmetry_planes : dict of int to float, optional
+        World axis -> plane (mm) of a cut model (``axes_mm`` start on it); a full
+        :class:`fem.FEM` solve then holds the normal displacement there at zero.
     comm : MPI communicator
         Default ``MPI.COMM_SELF``: the condensation runs serially.
     """
 
     def __init__(self, grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes, axes_mm, *,
-                 comm=MPI.COMM_SELF):
+                 mirror_xz_mm=None, symmetry_planes=None, comm=MPI.COMM_SELF):
         start = time.perf_counter()
         self.grid, self.phantom, self.probe, self.sizes = grid, phantom, probe, sizes
-        self.symmetry = (False, False)
-        self.symmetry_planes = {}
+        self.symmetry_planes = {int(k): float(v) for k, v in (symmetry_planes or {}).items()}
+        self.symmetry = (0 in self.symmetry_planes, 2 in self.symmetry_planes)
         self.axes_mm = tuple(np.asarray(a, float) for a in axes_mm)
+        if mirror_xz_mm is None:
+            mirror_xz_mm = (probe.centre_mm[0], probe.centre_mm[2])
+        self.reflect = mirror_reflect(self.axes_mm, mirror_xz_mm)
         self.comm = comm
         self.mesh = self._make_mesh(comm)
         self._tag_cells()
         self.timings = {"mesh_s": time.perf_counter() - start}
 
 
-def cell_materials(axes_mm, phantom: Phantom) -> np.ndarray:
+def cell_materials(axes_mm, phantom: Phantom, reflect=None) -> np.ndarray:
     """(C, 2) E (kPa) and nu at the midpoint of every Kuhn tetrahedron (pure NumPy).
 
     The same values :class:`fem.Volume` puts in its DG0 functions, in the order of
     :func:`fem.lattice.kuhn_tetrahedra`; used for the cache key.
     """
     points = np.stack(np.meshgrid(*axes_mm, indexing="ij"), -1).reshape(-1, 3)
-    cells = kuhn_tetrahedra(tuple(len(a) - 1 for a in axes_mm))
+    cells = kuhn_tetrahedra(tuple(len(a) - 1 for a in axes_mm), reflect)
     mid = points[cells].mean(axis=1)
     return np.stack([phantom.youngs_modulus_kpa(mid), phantom.poisson_ratio(mid)], 1)
 
@@ -213,8 +250,14 @@ def _bottom_clamped_matrix(volume: Volume, degree: int):
     facets = dolfinx.mesh.locate_entities_boundary(msh, fdim, lambda x: np.abs(x[1] - y0) < 1e-9)
     dofs = dolfinx.fem.locate_dofs_topological(space, fdim, facets)
     zero = dolfinx.fem.Constant(msh, np.zeros(3, dtype=PETSc.ScalarType))
-    bc = dolfinx.fem.dirichletbc(zero, dofs, space)
-    A = compat.petsc.assemble_matrix(a, bcs=[bc])
+    bcs = [dolfinx.fem.dirichletbc(zero, dofs, space)]
+    for axis, plane in volume.symmetry_planes.items():  # zero normal displacement
+        on_plane = dolfinx.mesh.locate_entities_boundary(
+            msh, fdim, lambda x, a=axis, c=plane: np.abs(x[a] - c) < 1e-9)
+        sub = space.sub(axis)
+        sym_dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, on_plane)
+        bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), sym_dofs, sub))
+    A = compat.petsc.assemble_matrix(a, bcs=bcs)
     A.assemble()
     A.setOption(PETSc.Mat.Option.SPD, True)
     return space, A

@@ -1,3 +1,18 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
 # %% [markdown]
 # # Real-time view: slide and push the probe, see the B-mode
 #
@@ -17,6 +32,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+os.environ.setdefault("MPLBACKEND", "Agg")
+
 import h5py  # noqa: F401  (before dolfinx: the two must share one HDF5)
 import numpy as np
 
@@ -24,6 +41,7 @@ import imaging
 import phantoms
 from sonofem import realtime
 
+T0 = time.perf_counter()
 ROOT = Path(__file__).resolve().parents[1] if "__file__" in globals() else Path.cwd().parent
 scene = phantoms.load_scene(ROOT / "examples" / "thesis_homogeneous.json")
 scene = replace(scene, fem=replace(scene.fem, preset="fast"))  # P2, 0.5 mm under the probe
@@ -32,7 +50,7 @@ OFFSETS_MM = np.arange(-3.0, 3.0 + 1e-9, STEP_MM)  # lateral slide of the probe,
 MAX_DEPTH_MM = 2.5
 
 # %% [markdown]
-# The precompute (about half a minute the first time, a fraction of a second from
+# The precompute (about 10 s the first time, a fraction of a second from
 # the cache afterwards):
 
 # %%
@@ -101,14 +119,32 @@ def render_to_png(out_dir, cases=((0.0, 0.0), (1.0, -3.0), (2.5, 0.0), (2.5, 3.0
     return np.array(times)
 
 
-if __name__ == "__main__":
+# %% [markdown]
+# The condensed force at the scene's own position against the pipeline's full solve
+# (its symmetric quarter model: a different mesh of the same sizes, so close but not
+# equal; 0.03 % apart in `docs/bench-realtime.md`):
+
+# %%
+def force_check(depth_mm=2.5):
+    """(condensed, pipeline) reaction force in N at the scene's position."""
+    import fem
+
+    condensed = render(depth_mm, 0.0).force_n
+    return condensed, fem.solve(scene, depth_mm=depth_mm).reaction_force_n
+
+
+# %%
+if "get_ipython" in globals():  # in Jupyter: the sliders
+    interactive()
+else:  # as a script: a few frames to PNG, and the checks
     render(1.0, 0.0)  # warm-up (imports, PSF kernels)
     out_dir = os.environ.get("SONOFEM_NOTEBOOK_OUT", str(ROOT / "notebooks" / "_out"))
     times = render_to_png(out_dir)
     print(f"per-frame time: median {1e3 * np.median(times):.1f} ms, max {1e3 * times.max():.1f} ms "
           f"({len(times)} frames, PNGs in {out_dir})")
-    # keeping up with a slider: well under 100 ms a frame (the 40 ms target is benchmarked
-    # in benchmarks/bench_realtime.py)
-    assert np.median(times) < 0.1, f"too slow for a slider: {np.median(times):.3f} s a frame"
-else:
-    interactive()
+    # speed is not asserted here (a shared machine is noisy): the 40 ms target is
+    # benchmarked in benchmarks/bench_realtime.py and recorded in docs/benchmarks.md
+    f_condensed, f_full = force_check()
+    print(f"force at 2.5 mm: condensed {f_condensed:.4f} N, pipeline {f_full:.4f} N")
+    assert abs(f_condensed / f_full - 1.0) < 0.01  # same sizes, different mesh: within 1 %
+    print(f"done in {time.perf_counter() - T0:.1f} s")

@@ -47,5 +47,11 @@ for name in ("numpy", "petsc4py", "mpi4py", "h5py", "scipy", "matplotlib"):
         pass
 PYEOF
 PIP_DISABLE_PIP_VERSION_CHECK=1 $VENV/bin/python -m pip install -q -c $VENV/constraints.txt -e '.[dev]'
+# A PyPI h5py (pulled in by some other package) would shadow Debian's and break dolfinx.
+if $VENV/bin/python -m pip show -q h5py >/dev/null 2>&1; then
+  $VENV/bin/python -m pip uninstall -y -q h5py
+fi
+$VENV/bin/python -c "import dolfinx, h5py, petsc4py, pyvista" || {
+  echo "setup: dolfinx, h5py, petsc4py and pyvista do not import together in .venv" >&2; exit 1; }
 echo "$want" > "$STAMP"
 $VENV/bin/python -c "import dolfinx, numpy; print(f'setup: dolfinx {dolfinx.__version__}, numpy {numpy.__version__}')"

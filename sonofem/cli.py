@@ -127,21 +127,51 @@ def _cmd_sweep(args) -> int:
     comm, rank = _rank()
     progress = Progress(args.quiet, rank)
     _refuse_existing(args.output, args.force)
-    progress(f"sweep of {len(depths)} depths" + (" from one solve" if not args.no_deform else ""))
-    frames = pipeline.sweep(scene, depths, deform=not args.no_deform, comm=comm)
-    if rank != 0:
-        return 0
+    positions = None
+    if args.path:
+        from sonofem import realtime
+
+        depth = _path_depth(scene, args, depths)
+        positions = realtime.parse_path(args.path)
+        if rank != 0:  # the precomputed response is serial
+            return 0
+        progress(f"probe path of {len(positions)} positions at {depth:g} mm "
+                 "(precomputed probe response, cached)")
+        frames = realtime.probe_path_frames(scene, positions, depth)
+    else:
+        progress(f"sweep of {len(depths)} depths" + ("" if args.no_deform else " from one solve"))
+        frames = pipeline.sweep(scene, depths, deform=not args.no_deform, comm=comm)
+        if rank != 0:
+            return 0
+    lateral = None
+    if positions is not None:
+        start = np.asarray(scene.zone.position_mm)
+        lateral = [(np.asarray(f.zone.position_mm) - start) @ scene.zone.lateral_direction
+                   for f in frames]
     with staged_directory(args.output, force=args.force) as stage:
         for i, fr in enumerate(frames):
             frame_io.write_frame_png(fr, stage / f"frame_{i:03d}.png")
             frame_io.write_frame_h5(fr, stage / f"frame_{i:03d}.h5")
         frame_io.write_montage(frames, stage / "montage.png")
         frame_io.write_gif(frames, stage / "sweep.gif")
-        frame_io.write_force_depth(frames, stage / "force_depth.csv", stage / "force_depth.png")
+        table = "force_path" if positions is not None else "force_depth"
+        frame_io.write_force_depth(frames, stage / f"{table}.csv", stage / f"{table}.png",
+                                   positions_mm=lateral)
     out = Path(args.output)
-    for name in ("montage.png", "sweep.gif", "force_depth.csv", "force_depth.png"):
+    for name in ("montage.png", "sweep.gif", f"{table}.csv", f"{table}.png"):
         print(out / name)
     return 0
+
+
+def _path_depth(scene, args, depths) -> float:
+    if args.depths_given:
+        if len(depths) != 1:
+            raise SceneError("with --path give one depth (e.g. --depths 2.5)", "--depths")
+        return depths[0]
+    if scene.indentation_mm is None:
+        raise SceneError("a probe path needs a depth: --depths D or the scene's Indentation",
+                         "--path")
+    return scene.indentation_mm
 
 
 def _cmd_scatterers(args) -> int:
@@ -198,9 +228,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="push the zone into undeformed tissue instead (no solve)",
     )
     p.add_argument(
-        "--depths",
-        default="0:4.5:0.5",
-        help="START:STOP:STEP or comma list, mm (default 0:4.5:0.5)",
+        "--depths", default=None, help="START:STOP:STEP or comma list, mm (default 0:4.5:0.5)"
+    )
+    p.add_argument(
+        "--path",
+        default=None,
+        help="slide the probe: START:STOP:STEP or comma list of lateral offsets (mm) from the "
+        "scene's probe position, or 'x z; x z' centres; at one depth",
     )
     p.set_defaults(func=_cmd_sweep)
 
@@ -224,6 +258,9 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 def main(argv=None) -> int:
     """Entry point of the ``sonofem`` console script."""
     args = build_parser().parse_args(argv)
+    if hasattr(args, "depths"):
+        args.depths_given = args.depths is not None
+        args.depths = args.depths or "0:4.5:0.5"
     warnings.showwarning = _show_warning
     try:
         return args.func(args)

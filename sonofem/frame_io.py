@@ -136,27 +136,34 @@ def write_gif(frames, path, fps: float = 4.0) -> Path:
     return Path(path)
 
 
-def write_force_depth(frames, csv_path, png_path) -> tuple[Path, Path]:
-    """Write ``depth_mm,force_N`` for a sweep as CSV and as a plot."""
+def write_force_depth(frames, csv_path, png_path, *, positions_mm=None) -> tuple[Path, Path]:
+    """Write ``depth_mm,force_N`` for a sweep (or ``position_mm,force_N`` for a probe path).
+
+    Parameters
+    ----------
+    frames : list of Frame
+    csv_path, png_path : path-like
+        The table and its plot.
+    positions_mm : (F,) array_like, optional
+        Lateral probe offsets in mm: the x column of a probe path instead of the depth.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    depth = np.array([f.depth_mm for f in frames])
+    if positions_mm is None:
+        x, name, label = [f.depth_mm for f in frames], "depth_mm", "indentation (mm)"
+    else:
+        x, name, label = positions_mm, "position_mm", "lateral probe position (mm)"
+    x = np.asarray(x, dtype=float)
     force = np.array([0.0 if f.force_n is None else f.force_n for f in frames])
     with atomic_path(Path(csv_path)) as tmp:
-        np.savetxt(
-            tmp,
-            np.column_stack([depth, force]),
-            delimiter=",",
-            fmt="%.6g",
-            header="depth_mm,force_N",
-            comments="",
-        )
+        np.savetxt(tmp, np.column_stack([x, force]), delimiter=",", fmt="%.6g",
+                   header=f"{name},force_N", comments="")
     fig, ax = plt.subplots(figsize=(4, 3))
-    ax.plot(depth, force, "o-")
-    ax.set_xlabel("indentation (mm)")
+    ax.plot(x, force, "o-")
+    ax.set_xlabel(label)
     ax.set_ylabel("reaction force (N)")
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -53,6 +53,43 @@ def footprint_centres(scene: Scene, positions_mm) -> list[tuple[float, float]]:
     return [(float(x), float(z)) for x, z in p]
 
 
+def parse_path(text: str):
+    """A probe path from the command line.
+
+    ``"START:STOP:STEP"`` (stop included) or ``"a,b,c"``: lateral offsets in mm from
+    the scene's zone position; ``"x z; x z; ..."``: absolute (x, z) centres in mm.
+
+    Returns
+    -------
+    list of float, or list of (x, z) tuples
+        For :func:`footprint_centres`.
+
+    Raises
+    ------
+    phantoms.SceneError
+        When the text is none of these forms.
+    """
+    text = text.strip()
+    try:
+        if ";" in text or (" " in text and "," not in text and ":" not in text):
+            pairs = [tuple(float(v) for v in item.split()) for item in text.split(";")
+                     if item.strip()]
+            if not pairs or any(len(p) != 2 for p in pairs):
+                raise ValueError
+            return pairs
+        if ":" in text:
+            start, stop, step = (float(v) for v in text.split(":"))
+            if step <= 0 or stop < start:
+                raise ValueError
+            n = int(np.floor((stop - start) / step + 1e-9)) + 1
+            return [round(start + i * step, 12) for i in range(n)]
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise SceneError(
+            f"{text!r} is not START:STOP:STEP (step > 0), a comma list of lateral offsets in "
+            "mm, or 'x z; x z; ...' centres in mm", "--path") from None
+
+
 def probe_response(scene: Scene, positions_mm, *, max_depth_mm: float, sizes=None,
                    cache_dir=None, use_cache: bool = True):
     """The scene's condensed probe response for a path (read from the cache when possible).
@@ -107,12 +144,20 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
     sonofem.pipeline.Frame
         ``scene`` has the moved zone; ``timings_s`` has ``deformation``,
         ``scatterers`` and ``bmode`` (s).
+
+    Raises
+    ------
+    phantoms.SceneError
+        When ``response`` was built for another scene (see
+        :meth:`fem.condensed.ProbeResponse.check_scene`), or for a footprint or depth
+        it does not cover.
     """
     from fem.condensed import PatchDeformation
 
     timings = {}
     zone = zone_at(scene, centre_xz_mm)
     start = time.perf_counter()
+    response.check_scene(scene)
     response.check_depth(depth_mm)
     deformation = None
     if depth_mm > 0:

@@ -1,9 +1,10 @@
 """fem: the default preset against converged reference displacements of the thesis scenes.
 
 Reference: tests/data/fem_reference_thesis.npz, P2 on the quarter model with
-h_min 0.2 mm (about 0.5M dofs), written by benchmarks/bench_fem_reference.py (its
+h_min 0.2 mm (0.32-0.36M dofs), written by benchmarks/bench_fem_reference.py (its
 docstring has the command); each scene's ``*_convergence_mm`` entry is the largest
-difference in the zone to the next coarser level, showing that it is converged.
+difference in the zone to the next coarser level (7-14 um), showing that it is
+converged; an independently graded 0.53M-dof solution agreed within 10 um.
 """
 
 from pathlib import Path
@@ -25,7 +26,7 @@ FILES = {
     "inclusion": "thesis_inclusion.json",
     "breast": "breast_tumour.json",
 }
-# measured with the balanced preset (docs/bench-fem.md): max error 20.0, 18.3 and 11.1 um,
+# measured with the balanced preset (docs/bench-fem.md): max error 19.5, 18.4 and 11.3 um,
 # force +1.7%, +1.9% and +1.4% (the force converges slowly: singular footprint edges)
 TOLERANCE_UM = {"homogeneous": 30.0, "inclusion": 30.0, "breast": 20.0}
 FORCE_REL = 0.03

@@ -30,13 +30,14 @@ EXPECTED = {
     ],
     "02_breast_tumour.py": ["fig4_11_bmode.png", "breast_depth_profiles.png"],
     "03_speed_accuracy.py": ["speed_accuracy.png"],
+    "04_realtime_view.py": ["realtime_d0.0_x+0.0.png", "realtime_d2.5_x+3.0.png"],
 }
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def run_notebook(name: str, out: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, SONOFEM_NOTEBOOK_OUT=str(out), MPLBACKEND="Agg",
-               PYVISTA_OFF_SCREEN="true")
+               PYVISTA_OFF_SCREEN="true", SONOFEM_CACHE_DIR=str(out / "cache"))
     return subprocess.run([sys.executable, str(NOTEBOOKS / name)], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=TIMEOUT_S)
 

@@ -7,6 +7,7 @@ output layout documented in issue 6 / README.
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 
@@ -94,3 +95,25 @@ def test_cli_sweep_outputs(tmp_path):
     assert rows[0, 1] == 0 and rows[2, 1] / rows[1, 1] == pytest.approx(2.0, rel=1e-6)
     for name in ("montage.png", "sweep.gif", "force_depth.png", "frame_002.h5"):
         assert (out / name).stat().st_size > 0
+
+
+def test_cli_sweep_along_a_path(tmp_path):
+    out = tmp_path / "path"
+    env_cache = {"SONOFEM_CACHE_DIR": str(tmp_path / "cache")}
+    res = subprocess.run(
+        [sys.executable, "-m", "sonofem.cli", "sweep", str(EXAMPLES / "thesis_homogeneous.json"),
+         "--path=-2:2:2", "--depths", "2", "-o", str(out), "--preset", "fast", "--quiet"],
+        capture_output=True, text=True, cwd=ROOT, env={**os.environ, **env_cache},
+    )
+    assert res.returncode == 0, res.stderr
+    rows = np.loadtxt(out / "force_path.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows[:, 0], [-2, 0, 2], atol=1e-9)
+    # the thesis block is symmetric about its centre plane: +-2 mm need the same force
+    assert rows[0, 1] == pytest.approx(rows[2, 1], rel=1e-6)
+    assert rows[1, 1] > rows[0, 1]  # further from the free side faces: stiffer
+
+
+def test_cli_path_with_several_depths_is_refused(tmp_path):
+    res = _cli("sweep", str(EXAMPLES / "thesis_homogeneous.json"), "--path", "0,1",
+               "--depths", "1,2", "-o", str(tmp_path / "x"))
+    assert res.returncode == 2 and "--depths" in res.stderr and "Traceback" not in res.stderr

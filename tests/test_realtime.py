@@ -35,8 +35,12 @@ OFFSETS_MM = (-2.0, -1.0, 0.0, 1.0, 2.0)  # the path the response is built for
 MAX_DEPTH_MM = 1.5
 
 
-def small_scene(inclusion_kpa=150.0, background_kpa=30.0):
-    """A 16 mm cube with a stiffer 4 mm cube below the probe; zone 6 x 1 x 8 mm."""
+def small_scene(inclusion_kpa=150.0, background_kpa=30.0, symmetry=True):
+    """A 16 mm cube with a stiffer 4 mm cube below the probe; zone 6 x 1 x 8 mm.
+
+    Mirror-symmetric about x = 8 (the elevation plane through the probe): with
+    ``symmetry`` the response meshes only x >= 8.
+    """
     grid = ph.Grid((16.0, 16.0, 16.0), 1.0, 8)
     inclusion = ph.GeomObject("Cube", (8.0, 11.0, 8.0), 4.0, value=3.0,
                               youngs_modulus_kpa=inclusion_kpa, poisson_ratio=0.45,
@@ -44,7 +48,7 @@ def small_scene(inclusion_kpa=150.0, background_kpa=30.0):
     phantom = ph.Phantom((inclusion,), grid.dimension_mm, ph.Background(1.0, background_kpa, 0.45))
     zone = ph.AcquisitionZone(6.0, 1.0, 8.0, (8.0, 16.0, 8.0), -90.0, (0.0, 0.0, 1.0))
     return ph.Scene(grid, zone, phantom, indentation_mm=1.0,
-                    fem=ph.FemSettings(element="P2", symmetry=False))
+                    fem=ph.FemSettings(element="P2", symmetry=symmetry))
 
 
 @pytest.fixture(scope="module")
@@ -62,8 +66,10 @@ def full_solve(scene, response, centre_xz, depth_mm):
     """The same patch solved directly (Dirichlet condition on the footprint) on the same mesh."""
     fps = FootprintSet((centre_xz,), *response.footprint_mm, response.lateral_axis)
     probe = fps.probe(centre_xz, scene.grid.dimension_mm[1])
-    volume = FixedAxesVolume(scene.grid, scene.phantom, probe, SIZES, response.axes_mm)
-    model = FEM(volume, element="P2", contact="frictionless", solver="mumps")
+    volume = FixedAxesVolume(scene.grid, scene.phantom, probe, SIZES, response.axes_mm,
+                             mirror_xz_mm=response.mirror_xz_mm,
+                             symmetry_planes=response.symmetry_planes)
+    model = FEM(volume, element="P2", contact=response.contact, solver="mumps")
     try:
         return model.solve(depth_mm)
     finally:
@@ -115,6 +121,93 @@ def test_condensed_patch_equals_full_solve(response, offset_mm, depth_mm):
     assert rel < 1e-8
     assert condensed.reaction_force_n == pytest.approx(reference.reaction_force_n, rel=1e-8)
     assert reference.reaction_force_n > 0.05  # a real push (about 0.2 N here), not zero = zero
+
+
+def test_symmetric_response_meshes_half_the_block(response):
+    # scene and path symmetric about x = 8: half the block, planes held, force doubled
+    assert response.symmetry_planes == {0: 8.0}
+    assert response.axes_mm[0][0] == 8.0
+    assert (response.top_coords_mm[:, 0] >= 8.0 - 1e-9).all()
+
+
+def test_full_model_patch_equals_full_solve():
+    # the same check without the mirror plane (whole block meshed)
+    scene = small_scene(symmetry=False)
+    response = realtime.probe_response(scene, [0.0, 1.0], max_depth_mm=1.0, sizes=SIZES,
+                                       use_cache=False)
+    assert response.symmetry_planes == {}
+    centre = realtime.footprint_centres(scene, [1.0])[0]
+    condensed = response.deformation(centre, 1.0)
+    reference = full_solve(scene, response, centre, 1.0)
+    points = scatterers.extract(scene.grid, realtime.zone_at(scene, centre)).positions_mm
+    u_ref = reference.displacement_at(points)
+    assert np.abs(condensed.displacement_at(points) - u_ref).max() < 1e-8 * np.abs(u_ref).max()
+    assert condensed.reaction_force_n == pytest.approx(reference.reaction_force_n, rel=1e-8)
+    # and the mirrored model gives the same physics on its own (different) mesh: 1 %
+    half = realtime.probe_response(small_scene(), [0.0, 1.0], max_depth_mm=1.0, sizes=SIZES,
+                                   use_cache=False)
+    assert half.deformation(centre, 1.0).reaction_force_n == pytest.approx(
+        reference.reaction_force_n, rel=0.01)
+
+
+def test_two_dimensional_path_equals_full_solve():
+    # footprints at two elevations (x = 8 and 9): no mirror plane, and a patch whose top
+    # dofs are not one contiguous block of columns (the general gather)
+    scene = small_scene()
+    response = realtime.probe_response(scene, [(8.0, 8.0), (9.0, 8.0), (9.0, 9.0)],
+                                       max_depth_mm=1.0, sizes=SIZES, use_cache=False)
+    assert response.symmetry_planes == {}
+    centre = (9.0, 9.0)
+    assert not isinstance(response._patch_columns(centre)[1], slice)
+    condensed = response.deformation(centre, 1.0)
+    reference = full_solve(scene, response, centre, 1.0)
+    points = scatterers.extract(scene.grid, realtime.zone_at(scene, centre)).positions_mm
+    u_ref = reference.displacement_at(points)
+    assert np.abs(condensed.displacement_at(points) - u_ref).max() < 1e-8 * np.abs(u_ref).max()
+    assert condensed.reaction_force_n == pytest.approx(reference.reaction_force_n, rel=1e-8)
+
+
+def test_position_off_the_symmetry_plane_is_an_error(response):
+    # the mirrored model serves footprints centred on x = 8 only
+    with pytest.raises(ph.SceneError, match="outside the precomputed surface x"):
+        response.deformation((9.0, 8.0), 1.0)
+
+
+def test_bonded_contact_equals_full_solve():
+    # bonded footprint (all three components prescribed, no slip): same reference
+    scene = small_scene()
+    scene = replace(scene, fem=replace(scene.fem, contact="bonded"))
+    response = realtime.probe_response(scene, [0.0, 1.0], max_depth_mm=1.0, sizes=SIZES,
+                                       use_cache=False)
+    # x, y and z at every top node, less x on the symmetry plane (held there already)
+    from fem.condensed import plan_response
+
+    est = plan_response(scene, realtime.footprint_centres(scene, [0.0, 1.0]), max_depth_mm=1.0,
+                        sizes=SIZES).estimate()
+    assert est["top_dofs"] == response.compliance.shape[0]
+    n_nodes = len(np.unique(response.top_coords_mm, axis=0))
+    on_plane = np.abs(response.top_coords_mm[:, 0] - 8.0) < 1e-9
+    n_plane = len(np.unique(response.top_coords_mm[on_plane], axis=0))
+    assert response.compliance.shape[0] == 3 * n_nodes - n_plane
+    centre = realtime.footprint_centres(scene, [1.0])[0]
+    condensed = response.deformation(centre, 1.0)
+    reference = full_solve(scene, response, centre, 1.0)
+    points = scatterers.extract(scene.grid, realtime.zone_at(scene, centre)).positions_mm
+    u_ref = reference.displacement_at(points)
+    assert np.abs(condensed.displacement_at(points) - u_ref).max() < 1e-8 * np.abs(u_ref).max()
+    assert condensed.reaction_force_n == pytest.approx(reference.reaction_force_n, rel=1e-8)
+
+
+def test_centred_patch_is_mirror_symmetric(response):
+    # scene and footprint symmetric about z = 8 and the mesh's split mirrored about the
+    # path's centre z = 8: u_z odd and u_y even about it, to round-off (with the plain
+    # Kuhn split the two sides differ by about 3 % in u_z)
+    d = response.deformation((8.0, 8.0), 1.0)
+    u = d.displacement_at([[8.0, 14.0, 6.3], [8.0, 14.0, 9.7], [8.0, 10.0, 4.1], [8.0, 10.0, 11.9]])
+    scale = np.abs(u).max()
+    assert abs(u[0, 2] + u[1, 2]) < 1e-9 * scale and abs(u[2, 2] + u[3, 2]) < 1e-9 * scale
+    assert abs(u[0, 1] - u[1, 1]) < 1e-9 * scale and abs(u[2, 1] - u[3, 1]) < 1e-9 * scale
+    assert abs(u[0, 2]) > 0.05  # a real lateral bulge (0.076 mm here)
 
 
 def test_off_centre_patch_is_asymmetric(response):
@@ -188,6 +281,14 @@ def test_cache_key_sees_every_change():
     changed = {"axes": [np.linspace(0, 1, 5) + 1e-15], "element": "P2"}
     assert fem_cache.cache_key(changed) != k
     assert fem_cache.cache_key({**base, "element": "P1"}) != k
+
+
+def test_frames_of_another_scene_are_refused(response):
+    # a response used with a scene it was not built for (E changed): an error, not a frame
+    other = small_scene(inclusion_kpa=151.0)
+    with pytest.raises(ph.SceneError, match="another scene"):
+        realtime.probe_path_frames(other, [0.0], 1.0, response=response)
+    realtime.frame_at(small_scene(), response, (8.0, 8.0), 1.0)  # the right scene passes
 
 
 def test_patch_outside_the_precomputed_surface_is_an_error(response):
@@ -270,3 +371,12 @@ def test_plan_estimate_matches_the_response(response):
     assert est["dofs"] == response.dofs
     assert est["top_dofs"] == response.compliance.shape[0]
     assert est["bytes"] == response.nbytes
+
+
+def test_parse_path():
+    assert realtime.parse_path("-1:1:0.5") == [-1.0, -0.5, 0.0, 0.5, 1.0]
+    assert realtime.parse_path("0,0.5") == [0.0, 0.5]
+    assert realtime.parse_path("12.5 7.5; 12.5 8") == [(12.5, 7.5), (12.5, 8.0)]
+    for bad in ("1:0:0.5", "a,b", "1 2 3; 4 5"):
+        with pytest.raises(ph.SceneError, match="--path"):
+            realtime.parse_path(bad)

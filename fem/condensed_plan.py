@@ -1,0 +1,207 @@
+"""Where a condensed probe response lives: mesh, footprints, region, mirror plane.
+
+:func:`plan_response` decides everything a :class:`fem.condensed.ProbeResponse`
+depends on without solving anything (no dolfinx work): the mesh axes with the
+footprint band, the top-surface box the footprints cover, the region of the
+lattice where the zone's scatterers can come from, and the elevation mirror
+plane when the scene and every footprint are symmetric about it. Its
+:meth:`ResponsePlan.description` is what the cache key hashes, and
+:meth:`ResponsePlan.estimate` the sizes before the work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fem import cache, presets
+from fem.condensed_build import FootprintSet, cell_materials, footprint_axes, mirror_reflect
+from fem.lattice import TensorField
+from fem.model import ELEMENT_DEGREE, check_depth
+from fem.probe import Probe
+from phantoms.errors import SceneError
+from phantoms.scene import Scene
+
+_TOL_MM = 1e-7
+
+MARGIN_PER_MM_DEPTH = (0.6, 1.3, 0.2)
+"""Region margin per mm of the deepest indentation along (lateral, depth, elevation).
+
+The scatterer update grows the zone by the largest displacement along each axis
+(plus up to 25 % when it meets more): at most the depth itself along the probe
+axis; in the thesis scene (P2, nu = 0.49) 0.12 per mm of depth along elevation
+and 0.17-0.54 laterally (the larger values from the free side face next to an
+off-centre footprint, which the block clips). A field that needs more than the
+region raises rather than being cut.
+"""
+
+
+def _region_boxes(axes_mm, lo_mm, hi_mm) -> np.ndarray:
+    """(3, 2) first box and one past the last box covering ``[lo_mm, hi_mm]`` per axis."""
+    out = []
+    for a, lo, hi in zip(axes_mm, lo_mm, hi_mm, strict=True):
+        k0 = int(np.clip(np.searchsorted(a, lo + 1e-9, side="right") - 1, 0, len(a) - 2))
+        k1 = int(np.clip(np.searchsorted(a, hi - 1e-9, side="left"), k0 + 1, len(a) - 1))
+        out.append((k0, k1))
+    return np.array(out, dtype=np.int64)
+
+
+def zone_region_mm(scene: Scene, centres_mm, max_depth_mm: float, lateral_axis: int):
+    """(2, 3) world box the zone's scatterers can come from, for every centre and depth.
+
+    The zone at every footprint centre, moved down by ``max_depth_mm`` and grown by
+    :data:`MARGIN_PER_MM_DEPTH` times ``max_depth_mm``, clipped to the block.
+    """
+    zone = scene.zone
+    top = float(scene.grid.dimension_mm[1])
+    corners = []
+    for x, z in centres_mm:
+        offset = np.array([x, top, z]) - np.asarray(zone.position_mm, float)
+        corners.append(zone.moved(offset).corners_mm())
+    corners = np.concatenate(corners)
+    lo, hi = corners.min(0), corners.max(0)
+    lat_m, depth_m, elev_m = (f * max_depth_mm for f in MARGIN_PER_MM_DEPTH)
+    margin = np.zeros(3)
+    margin[lateral_axis], margin[1], margin[2 - lateral_axis] = lat_m, depth_m, elev_m
+    lo = lo - margin - np.array([0.0, max_depth_mm, 0.0])
+    hi = hi + margin
+    dim = np.asarray(scene.grid.dimension_mm, float)
+    return np.array([np.clip(lo, 0, dim), np.clip(hi, 0, dim)])
+
+
+@dataclass(frozen=True, eq=False)
+class ResponsePlan:
+    """What a :class:`ProbeResponse` will be computed on (no dolfinx needed).
+
+    Attributes
+    ----------
+    resolved : fem.presets.Resolved
+        The scene's FEM settings.
+    sizes : fem.MeshSizes
+    footprints : fem.condensed_build.FootprintSet
+    axes_mm : tuple of 3 ndarray
+        Mesh node coordinates with the footprint band.
+    top_box_mm : (2, 3) ndarray
+        Box enclosing every footprint on the top face.
+    region_boxes : (3, 2) ndarray of int
+        Box ranges of the region where the displacement is kept.
+    max_depth_mm : float
+    symmetry_planes : dict of int to float
+        World axis -> plane (mm) of the cut model (elevation symmetry of the scene
+        when every footprint is centred on it and ``FEM.Symmetry`` is on).
+    """
+
+    resolved: object
+    sizes: object
+    footprints: object
+    axes_mm: tuple
+    top_box_mm: np.ndarray
+    region_boxes: np.ndarray
+    max_depth_mm: float
+    symmetry_planes: dict = field(default_factory=dict)
+
+    @property
+    def mirror_xz_mm(self) -> tuple[float, float]:
+        """(x, z) of the planes the mesh's split is mirrored about: the footprints' centre."""
+        c = self.top_box_mm.mean(axis=0)
+        return float(c[0]), float(c[2])
+
+    def description(self, phantom) -> dict:
+        """Everything the response depends on, for :func:`fem.cache.cache_key`."""
+        import dolfinx
+
+        fps = self.footprints
+        reflect = mirror_reflect(self.axes_mm, self.mirror_xz_mm)
+        return {
+            "what": "ProbeResponse", "axes": [np.asarray(a) for a in self.axes_mm],
+            "materials": cell_materials(self.axes_mm, phantom, reflect),
+            "mirror": list(self.mirror_xz_mm),
+            "element": self.resolved.element, "contact": self.resolved.contact,
+            "bottom": "clamped", "lateral_axis": fps.lateral_axis,
+            "footprint": [fps.width_mm, fps.elevation_mm], "centres": np.asarray(fps.centres_mm),
+            "top_box": self.top_box_mm, "region_boxes": self.region_boxes,
+            "max_depth_mm": self.max_depth_mm, "dolfinx": dolfinx.__version__,
+            "symmetry": sorted(self.symmetry_planes.items()),
+        }
+
+    def scene_fingerprint(self, scene: Scene) -> str:
+        """sha256 of what a frame needs to match: materials on this mesh, FEM, zone."""
+        reflect = mirror_reflect(self.axes_mm, self.mirror_xz_mm)
+        zone = scene.zone
+        return cache.cache_key({
+            "materials": cell_materials(self.axes_mm, scene.phantom, reflect),
+            "fem": [self.resolved.element, self.resolved.contact],
+            "block": list(scene.grid.dimension_mm),
+            "zone": [zone.width_mm, zone.height_mm, zone.depth_mm, np.asarray(zone.rotation)],
+        })
+
+    def estimate(self) -> dict:
+        """Sizes of the precomputation before doing it.
+
+        Returns
+        -------
+        dict
+            ``dofs`` (full model), ``top_dofs`` (columns), ``region_values`` (rows of
+            ``Z``) and ``bytes`` (``Z`` and ``G`` in float64).
+        """
+        d = ELEMENT_DEGREE[self.resolved.element]
+        lattice = TensorField.lattice_axes(self.axes_mm, d)
+        lo, hi = self.top_box_mm
+        n_top = 1
+        for axis in (0, 2):
+            a = lattice[axis]
+            n_top *= int(((a >= lo[axis] - _TOL_MM) & (a <= hi[axis] + _TOL_MM)).sum())
+        if self.resolved.contact != "frictionless":  # x, y, z, less those a plane holds
+            on_plane = n_top
+            for axis in self.symmetry_planes:
+                n_lat = int(((lattice[2 - axis] >= lo[2 - axis] - _TOL_MM)
+                             & (lattice[2 - axis] <= hi[2 - axis] + _TOL_MM)).sum())
+                on_plane = n_lat
+            n_top = 3 * n_top - (on_plane if self.symmetry_planes else 0)
+        region = 3 * int(np.prod([d * (b1 - b0) + 1 for b0, b1 in self.region_boxes]))
+        return {"dofs": 3 * int(np.prod([len(a) for a in lattice])), "top_dofs": n_top,
+                "region_values": region, "bytes": 8 * (region * n_top + n_top**2)}
+
+
+def plan_response(scene: Scene, centres_mm, *, max_depth_mm: float, sizes=None) -> ResponsePlan:
+    """Mesh, footprints and region of the response for ``centres_mm`` (see ProbeResponse).
+
+    Raises
+    ------
+    phantoms.SceneError
+        For element TH, no centre, a footprint off the top face, a bad depth.
+    """
+    resolved = presets.resolve(scene.fem)
+    if resolved.element not in ("P1", "P2"):
+        raise SceneError(f"the real-time response supports elements P1 and P2, not "
+                         f"{resolved.element!r}; set FEM.Element to \"P2\"", "FEM.Element")
+    check_depth(max_depth_mm, scene.grid.dimension_mm[1], "max_depth_mm")
+    sizes = sizes or resolved.sizes
+    zone_probe = Probe.from_zone(scene.zone, scene.grid, resolved.footprint_mm)
+    lat = zone_probe.lateral_axis
+    xz = np.asarray(centres_mm, float).reshape(-1, 2)
+    centres = tuple((float(x), float(z)) for x, z in xz)
+    if not centres:
+        raise SceneError("give at least one footprint centre (x, z) in mm", "positions_mm")
+    fps = FootprintSet(centres, zone_probe.width_mm, zone_probe.elevation_mm, lat)
+    planes = _elevation_symmetry(scene, fps) if resolved.symmetry else {}
+    axes = footprint_axes(scene.grid, scene.phantom, fps, sizes, planes)
+    top_box = fps.bounds_mm(float(scene.grid.dimension_mm[1]))
+    region = zone_region_mm(scene, centres, float(max_depth_mm), lat)
+    boxes = _region_boxes(axes, region[0], region[1])
+    return ResponsePlan(resolved, sizes, fps, axes, top_box, boxes, float(max_depth_mm), planes)
+
+
+def _elevation_symmetry(scene: Scene, fps) -> dict:
+    """``{axis: plane}`` for the elevation mirror plane, when every footprint is on it."""
+    from fem.api import detect_symmetry
+
+    elev = 2 - fps.lateral_axis
+    column = 0 if elev == 0 else 1
+    across = {c[column] for c in fps.centres_mm}
+    if len(across) != 1:
+        return {}
+    probe = fps.probe(fps.centres_mm[0], float(scene.grid.dimension_mm[1]))
+    flags = detect_symmetry(scene, probe)
+    return {elev: float(across.pop())} if flags[elev // 2] else {}
