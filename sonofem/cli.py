@@ -188,6 +188,16 @@ def _cmd_scatterers(args) -> int:
     return 0
 
 
+def _cmd_bench(args) -> int:
+    from sonofem import bench
+
+    scene = _scene(args)
+    text = bench.run(scene, args.output, quick=args.quick, repeats=args.repeats)
+    print(text, end="")
+    print(Path(args.output) / "pareto.png")
+    return 0
+
+
 def _refuse_existing(outdir, force: bool) -> None:
     if Path(outdir).exists() and not force:
         raise SceneError(f"{outdir} exists: choose another -o folder or pass --force", "-o")
@@ -248,6 +258,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--force", action="store_true", help="replace an existing file")
     p.set_defaults(func=_cmd_scatterers)
+
+    p = sub.add_parser("bench", help="speed-accuracy table and Pareto plot of the FEM settings")
+    p.add_argument("scene", help="scene JSON file (with an Indentation)")
+    p.add_argument("-o", "--output", default="bench", help="output folder (pareto.png, bench.md)")
+    p.add_argument("--quick", action="store_true", help="short version: fast mesh only")
+    p.add_argument("--repeats", type=int, default=1, help="timed repeats per configuration")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

@@ -1,0 +1,488 @@
+"""The speed-accuracy trade of a scene: which element, mesh and solver to choose.
+
+:func:`tradeoff` solves the scene for every :class:`Config` (mesh resolution x
+element x solver), times it, and compares it with a converged reference (the
+``accurate`` preset on a finer mesh, solved once per run): (a) the displacement of
+the zone's scatterers at their reference positions (RMS and max, um) and (b) the
+B-mode image (normalised cross-correlation of the envelopes, and the
+probe-to-inclusion distance when the scene has a bright inclusion).
+:func:`density_study` and :func:`image_size_study` time the scatterer and B-mode
+stages; :func:`run` does all of it for ``sonofem bench`` and writes the Pareto plot.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+import warnings
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from imaging import metrics
+from phantoms import Scene, SceneError
+from sonofem import analysis, pipeline
+
+MUMPS, CG_GAMG = "mumps", "cg-gamg"
+
+
+@dataclass(frozen=True)
+class Config:
+    """One deformation-model configuration.
+
+    Attributes
+    ----------
+    preset : str
+        Mesh preset (``fast``, ``balanced``, ``accurate``) whose sizes are used.
+    element : str
+        ``P1``, ``P2`` or ``TH``.
+    solver : str
+        ``mumps`` or ``cg-gamg``.
+    resolution : float
+        Factor on the preset's element sizes (``< 1`` is finer).
+    symmetry : bool
+        Solve on the symmetric part when the scene allows it.
+    """
+
+    preset: str
+    element: str
+    solver: str = MUMPS
+    resolution: float = 1.0
+    symmetry: bool = True
+
+    @property
+    def label(self) -> str:
+        """Short name, e.g. ``P2 balanced mumps``."""
+        res = "" if self.resolution == 1.0 else f" x{self.resolution:g}"
+        sym = "" if self.symmetry else " full"
+        return f"{self.element} {self.preset}{res} {self.solver}{sym}"
+
+    def apply(self, scene: Scene) -> Scene:
+        """``scene`` with this configuration's FEM settings."""
+        settings = replace(scene.fem, preset=self.preset, element=self.element,
+                           solver=self.solver, resolution=self.resolution,
+                           symmetry=self.symmetry)
+        return replace(scene, fem=settings)
+
+
+@dataclass(frozen=True)
+class Result:
+    """Cost and error of one configuration against the reference.
+
+    Attributes
+    ----------
+    config : Config
+    dofs : int
+    wall_s : float
+        Median wall time of ``fem.solve`` (mesh, assembly, factorisation, solve), s.
+    peak_mb : float
+        Peak resident memory during the solve above the level before it, MB.
+    force_n : float
+        Reaction force on the probe, N.
+    rms_um, max_um : float
+        RMS and max of ``|u - u_ref|`` over the zone's scatterers, um.
+    ncc : float
+        Normalised cross-correlation of the envelope with the reference's (1 = same).
+    inclusion_mm : float
+        Probe-to-inclusion distance on the image (top edge of the bright region), mm;
+        NaN without a bright inclusion.
+    inclusion_error_mm : float
+        ``inclusion_mm`` minus the reference's, mm.
+    """
+
+    config: Config
+    dofs: int
+    wall_s: float
+    peak_mb: float
+    force_n: float
+    rms_um: float
+    max_um: float
+    ncc: float
+    inclusion_mm: float
+    inclusion_error_mm: float
+
+
+def configurations(quick: bool = False) -> list[Config]:
+    """The study's grid: presets x elements x solvers (``cg-gamg`` not with TH).
+
+    ``quick``: the ``fast`` mesh only, P1 and P2 with MUMPS and P2 with CG-GAMG.
+    """
+    if quick:
+        return [Config("fast", "P1"), Config("fast", "P2"), Config("fast", "P2", CG_GAMG)]
+    return [
+        Config(preset, element, solver)
+        for preset in ("fast", "balanced", "accurate")
+        for element in ("P1", "P2", "TH")
+        for solver in (MUMPS, CG_GAMG)
+        if not (element == "TH" and solver == CG_GAMG)
+    ]
+
+
+def reference_config(quick: bool = False) -> Config:
+    """The converged reference: ``accurate`` P2 at 0.75 x its sizes (quick: ``fast`` x 0.5)."""
+    return Config("fast", "P2", resolution=0.5) if quick else Config(
+        "accurate", "P2", resolution=0.75)
+
+
+class _PeakMemory:
+    """Samples the resident set size (``/proc/self/statm``) in a thread; peak in MB."""
+
+    def __init__(self, interval_s: float = 0.005):
+        self.interval_s = interval_s
+        self.page_mb = os.sysconf("SC_PAGE_SIZE") / 2**20
+
+    def _rss_mb(self) -> float:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * self.page_mb
+
+    def __enter__(self):
+        self.start_mb = self.peak_mb = self._rss_mb()
+        self._stop = threading.Event()
+
+        def sample():
+            while not self._stop.is_set():
+                self.peak_mb = max(self.peak_mb, self._rss_mb())
+                self._stop.wait(self.interval_s)
+
+        self._thread = threading.Thread(target=sample, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.peak_mb = max(self.peak_mb, self._rss_mb())
+
+    @property
+    def increase_mb(self) -> float:
+        """Peak RSS above the level at entry, MB."""
+        return self.peak_mb - self.start_mb
+
+
+def timed_solve(scene: Scene, config: Config, depth_mm: float, repeats: int = 1):
+    """Solve ``scene`` with ``config``: (deformation, median wall s, peak extra MB).
+
+    The first solve compiles the forms (cached on disk); with ``repeats > 1`` it is
+    not timed. P1's locking warning is silenced (it is what is measured).
+    """
+    import fem
+
+    configured = config.apply(scene)
+    times, peak = [], 0.0
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="element P1 locks")
+        if repeats > 1:
+            fem.solve(configured, depth_mm=depth_mm)
+        for _ in range(max(1, repeats)):
+            with _PeakMemory() as memory:
+                start = time.perf_counter()
+                deformation = fem.solve(configured, depth_mm=depth_mm)
+                times.append(time.perf_counter() - start)
+            peak = max(peak, memory.increase_mb)
+    return deformation, float(np.median(times)), peak
+
+
+def envelope_ncc(a, b) -> float:
+    """Normalised cross-correlation (zero lag) of two envelopes of the same shape.
+
+    ``sum((a - mean a)(b - mean b)) / sqrt(sum (a - mean a)^2 sum (b - mean b)^2)``:
+    1 for identical images, about 0 for independent speckle.
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.shape != b.shape:
+        raise ValueError(f"envelopes of different shapes {a.shape} and {b.shape}")
+    return float(np.corrcoef(a.ravel(), b.ravel())[0, 1])
+
+
+def has_bright_inclusion(scene: Scene, ratio: float = 3.0) -> bool:
+    """Whether an object is ``ratio`` x more echogenic than the tissue under the probe."""
+    below = np.asarray(scene.zone.position_mm, float) + 0.5 * scene.zone.depth_direction
+    tissue = float(scene.phantom.weight(below[None, :])[0])
+    return any(o.value >= ratio * tissue for o in scene.phantom.objects)
+
+
+def inclusion_distance_mm(scene: Scene, image) -> float:
+    """Probe-to-inclusion distance on the image, mm (NaN without a bright inclusion)."""
+    if not has_bright_inclusion(scene):
+        return float("nan")
+    return analysis.bright_extent_mm(image)[0]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What the comparisons need from the reference solve (saved once per run).
+
+    Attributes
+    ----------
+    label : str
+        The reference configuration's :attr:`Config.label`.
+    born_mm : (N, 3) ndarray
+        Reference positions of the zone's scatterers (reference frame), world mm.
+    displacement_mm : (N, 3) ndarray
+        The reference displacement there, mm.
+    envelope : (M, K) ndarray
+        Envelope of the reference B-mode frame.
+    inclusion_mm : float
+        Probe-to-inclusion distance on the reference image, mm (NaN without one).
+    wall_s, dofs, force_n
+        Cost and reaction force (N) of the reference solve.
+    """
+
+    label: str
+    born_mm: np.ndarray
+    displacement_mm: np.ndarray
+    envelope: np.ndarray
+    inclusion_mm: float
+    wall_s: float
+    dofs: int
+    force_n: float
+
+    def save(self, path) -> None:
+        """Write to an ``.npz`` file."""
+        np.savez(path, **{k: np.asarray(v) for k, v in self.__dict__.items()})
+
+    @classmethod
+    def load(cls, path) -> Reference:
+        """Read what :meth:`save` wrote."""
+        with np.load(path) as data:
+            raw = {k: data[k] for k in data.files}
+        return cls(str(raw["label"]), raw["born_mm"], raw["displacement_mm"], raw["envelope"],
+                   float(raw["inclusion_mm"]), float(raw["wall_s"]), int(raw["dofs"]),
+                   float(raw["force_n"]))
+
+
+def solve_reference(scene: Scene, depth_mm: float, config: Config) -> Reference:
+    """Solve the reference configuration once and keep what the comparisons need."""
+    deformation, wall, _ = timed_solve(scene, config, depth_mm)
+    frame = pipeline.simulate(scene, deformation=deformation)
+    born = analysis.reference_positions_mm(scene.grid, frame.scatterers)
+    return Reference(config.label, born, deformation.displacement_at(born),
+                     np.asarray(frame.image.envelope), inclusion_distance_mm(scene, frame.image),
+                     wall, deformation.dofs, deformation.reaction_force_n)
+
+
+def measure(scene: Scene, config: Config, reference: Reference, depth_mm: float,
+            repeats: int = 1) -> Result:
+    """Cost and error of ``config`` against ``reference`` in this process.
+
+    ``peak_mb`` is the RSS increase during the solve, a lower bound (memory freed
+    by earlier solves is reused); :func:`measure_isolated` gives the true peak.
+    """
+    deformation, wall, peak = timed_solve(scene, config, depth_mm, repeats)
+    err_um = 1e3 * np.linalg.norm(
+        deformation.displacement_at(reference.born_mm) - reference.displacement_mm, axis=1)
+    frame = pipeline.simulate(scene, deformation=deformation)
+    distance = inclusion_distance_mm(scene, frame.image)
+    return Result(
+        config=config, dofs=deformation.dofs, wall_s=wall, peak_mb=peak,
+        force_n=deformation.reaction_force_n,
+        rms_um=float(np.sqrt(np.mean(err_um**2))), max_um=float(err_um.max()),
+        ncc=envelope_ncc(frame.image.envelope, reference.envelope),
+        inclusion_mm=distance, inclusion_error_mm=distance - reference.inclusion_mm,
+    )
+
+
+_CHILD = """
+import json, pickle, resource, sys
+from sonofem import bench
+scene = pickle.load(open(sys.argv[1], "rb"))
+config = bench.Config(**json.loads(sys.argv[2]))
+r = bench.measure(scene, config, bench.Reference.load(sys.argv[3]), float(sys.argv[4]),
+                  int(sys.argv[5]))
+out = {k: v for k, v in r.__dict__.items() if k != "config"}
+out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(out))
+"""
+
+
+def measure_isolated(scene_pickle, config: Config, reference_npz, depth_mm: float,
+                     repeats: int = 1) -> Result:
+    """:func:`measure` in a fresh Python process; ``peak_mb`` is that process's max RSS."""
+    import json
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(root), os.environ.get("PYTHONPATH", "")]), OMP_NUM_THREADS="1")
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(scene_pickle), json.dumps(config.__dict__),
+         str(reference_npz), repr(float(depth_mm)), str(int(repeats))],
+        capture_output=True, text=True, env=env)
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark of {config.label} failed:\n{proc.stderr[-2000:]}")
+    return Result(config=config, **json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def scene_depth_mm(scene: Scene) -> float:
+    """The scene's indentation (mm); a Force scene is refused (benchmark a depth)."""
+    if not scene.indentation_mm:
+        raise SceneError("the benchmark needs a scene with an Indentation > 0 mm "
+                         "(the reference and every configuration are solved at that depth)",
+                         "Indentation")
+    return float(scene.indentation_mm)
+
+
+def tradeoff(scene: Scene, configs, reference: Config, *, repeats: int = 1):
+    """(Reference, list of Result) for every configuration at the scene's depth."""
+    depth = scene_depth_mm(scene)
+    ref = solve_reference(scene, depth, reference)
+    return ref, [measure(scene, c, ref, depth, repeats) for c in configs]
+
+
+def density_study(scene: Scene, samples_per_cell, *, repeats: int = 1) -> list[dict]:
+    """Envelope SNR and time of the undeformed frame against ``SamplesPerCell``.
+
+    The SNR is measured on the whole envelope (the thesis scenes' inclusion lowers
+    it; a homogeneous region is what :func:`imaging.metrics.envelope_snr` expects).
+
+    Returns
+    -------
+    list of dict
+        ``samples_per_cell``, ``scatterers``, ``snr``, ``seconds`` (scatterers +
+        B-mode, median of ``repeats`` after one untimed run that builds the tile).
+    """
+    rows = []
+    for n in samples_per_cell:
+        s = replace(scene, grid=replace(scene.grid, samples_per_cell=int(n)))
+        frame = pipeline.simulate(s, deform=False, depth_mm=0.0)
+        seconds = []
+        for _ in range(max(1, repeats)):
+            frame = pipeline.simulate(s, deform=False, depth_mm=0.0)
+            seconds.append(frame.timings_s["scatterers"] + frame.timings_s["bmode"])
+        rows.append({"samples_per_cell": int(n), "scatterers": len(frame.scatterers),
+                     "snr": metrics.envelope_snr(frame.image.envelope),
+                     "seconds": float(np.median(seconds))})
+    return rows
+
+
+def image_size_study(scene: Scene, sizes, *, repeats: int = 1) -> list[dict]:
+    """B-mode time against the display size ``(pixels_lateral, pixels_axial)``.
+
+    Returns
+    -------
+    list of dict
+        ``pixels`` (lateral, axial) and ``bmode_s`` (median of ``repeats``).
+    """
+    rows = []
+    for lateral, axial in sizes:
+        s = replace(scene, imaging=replace(scene.imaging, pixels_lateral=int(lateral),
+                                           pixels_axial=int(axial)))
+        seconds = [pipeline.simulate(s, deform=False, depth_mm=0.0).timings_s["bmode"]
+                   for _ in range(max(1, repeats))]
+        rows.append({"pixels": (int(lateral), int(axial)), "bmode_s": float(np.median(seconds))})
+    return rows
+
+
+def result_table(results, reference: Reference) -> str:
+    """Markdown table of :class:`Result` rows."""
+    lines = [
+        "| config | dofs | wall s | peak MB | force N | RMS um | max um | NCC | "
+        "inclusion mm (error) |",
+        "|" + "---|" * 9,
+    ]
+    for r in results:
+        inc = "-" if np.isnan(r.inclusion_mm) else (
+            f"{r.inclusion_mm:.2f} ({r.inclusion_error_mm:+.2f})")
+        lines.append(f"| {r.config.label} | {r.dofs:,} | {r.wall_s:.2f} | {r.peak_mb:.0f} | "
+                     f"{r.force_n:.4f} | {r.rms_um:.1f} | {r.max_um:.1f} | {r.ncc:.4f} | {inc} |")
+    inc = "-" if np.isnan(reference.inclusion_mm) else f"{reference.inclusion_mm:.2f}"
+    lines.append(f"| reference {reference.config.label} | {reference.dofs:,} | "
+                 f"{reference.wall_s:.2f} | | {reference.frame.force_n:.4f} | 0 | 0 | 1 | {inc} |")
+    return "\n".join(lines)
+
+
+def density_table(rows) -> str:
+    """Markdown table of :func:`density_study` rows."""
+    lines = ["| SamplesPerCell | scatterers | envelope SNR | scatterers + B-mode s |",
+             "|---|---|---|---|"]
+    lines += [f"| {r['samples_per_cell']} | {r['scatterers']:,} | {r['snr']:.3f} | "
+              f"{r['seconds']:.3f} |" for r in rows]
+    return "\n".join(lines)
+
+
+def image_size_table(rows) -> str:
+    """Markdown table of :func:`image_size_study` rows."""
+    lines = ["| pixels (lateral x axial) | B-mode s |", "|---|---|"]
+    lines += [f"| {r['pixels'][0]} x {r['pixels'][1]} | {r['bmode_s']:.3f} |" for r in rows]
+    return "\n".join(lines)
+
+
+def pareto_front(results) -> list[Result]:
+    """The configurations no other beats in both wall time and max error."""
+    return [r for r in results
+            if not any(o.wall_s <= r.wall_s and o.max_um <= r.max_um
+                       and (o.wall_s < r.wall_s or o.max_um < r.max_um) for o in results)]
+
+
+def pareto_plot(results, path) -> Path:
+    """Wall time against max scatterer displacement error, one point per config (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    markers = {"P1": "o", "P2": "s", "TH": "^"}
+    for r in results:
+        ax.loglog(r.wall_s, max(r.max_um, 1e-3), markers[r.config.element],
+                  color="C0" if r.config.solver == MUMPS else "C1")
+        ax.annotate(r.config.label, (r.wall_s, max(r.max_um, 1e-3)), fontsize=6,
+                    textcoords="offset points", xytext=(3, 3))
+    front = sorted(pareto_front(results), key=lambda r: r.wall_s)
+    ax.loglog([r.wall_s for r in front], [max(r.max_um, 1e-3) for r in front], "k--", lw=0.8,
+              label="Pareto front")
+    for level in (10, 50):
+        ax.axhline(level, color="grey", ls=":", lw=1)
+    ax.set_xlabel("FEM wall time (s)")
+    ax.set_ylabel("max scatterer displacement error (um)")
+    ax.set_title("speed-accuracy trade (blue: MUMPS, orange: CG-GAMG)", fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+QUICK_SAMPLES, FULL_SAMPLES = (1, 27), (1, 3, 9, 27, 81, 243)
+QUICK_SIZES, FULL_SIZES = ((60, 75), (120, 150)), ((60, 75), (120, 150), (240, 300),
+                                                   (480, 600))
+
+
+def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=None,
+        reference: Config | None = None) -> str:
+    """The whole study of ``scene``: tables (markdown, returned) and ``outdir/pareto.png``.
+
+    Parameters
+    ----------
+    scene : Scene
+        Needs an ``Indentation``.
+    outdir : str or Path
+        Created if needed; gets ``pareto.png`` and ``bench.md``.
+    quick : bool
+        The short grid of :func:`configurations` and :func:`reference_config`.
+    repeats : int
+        Timed repeats per configuration (the median is reported).
+    configs, reference : optional
+        Override the grid and the reference configuration.
+    """
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    ref, results = tradeoff(scene, configs or configurations(quick),
+                            reference or reference_config(quick), repeats=repeats)
+    density = density_study(scene, QUICK_SAMPLES if quick else FULL_SAMPLES, repeats=repeats)
+    sizes = image_size_study(scene, QUICK_SIZES if quick else FULL_SIZES, repeats=repeats)
+    pareto_plot(results, out / "pareto.png")
+    text = "\n\n".join([
+        f"Depth {scene_depth_mm(scene):g} mm; errors against the reference (last row), "
+        f"over {len(ref.born_mm):,} scatterers of the zone.",
+        result_table(results, ref),
+        density_table(density),
+        image_size_table(sizes),
+    ]) + "\n"
+    (out / "bench.md").write_text(text)
+    return text
