@@ -36,15 +36,17 @@ def _median_ms(values):
 
 def _check(scene, response, centre, depth_mm, sizes):
     """Largest relative difference to a full solve of the same patch on the same mesh."""
+    from mpi4py import MPI
+
     import scatterers
-    from fem import FEM
-    from fem.condensed_build import FixedAxesVolume, FootprintSet
+    from fem import FEM, Volume
+    from fem.condensed_build import FootprintSet
 
     fps = FootprintSet((centre,), *response.footprint_mm, response.lateral_axis)
     probe = fps.probe(centre, scene.grid.dimension_mm[1])
-    volume = FixedAxesVolume(scene.grid, scene.phantom, probe, sizes, response.axes_mm,
-                             mirror_xz_mm=response.mirror_xz_mm,
-                             symmetry_planes=response.symmetry_planes)
+    volume = Volume(scene.grid, scene.phantom, probe, sizes, axes_mm=response.axes_mm,
+                      mirror_xz_mm=response.mirror_xz_mm,
+                      symmetry_planes=response.symmetry_planes or {}, comm=MPI.COMM_SELF)
     model = FEM(volume, element=response.element, contact=response.contact)
     full = model.solve(depth_mm)
     model.release()

@@ -23,14 +23,16 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from mpi4py import MPI
 from scipy import linalg
 
 from fem import cache, presets
-from fem.condensed_build import FixedAxesVolume, compute_columns, mirror_reflect
+from fem.condensed_build import compute_columns
 from fem.condensed_plan import MARGIN_PER_MM_DEPTH, ResponsePlan, plan_response
 from fem.lattice import TensorField
 from fem.model import ELEMENT_DEGREE, check_depth
 from fem.probe import Probe
+from fem.volume import Volume, mirror_reflect
 from phantoms.errors import SceneError
 from phantoms.scene import Scene
 
@@ -453,8 +455,9 @@ def _precompute(scene: Scene, plan: ResponsePlan):
     fps, axes, sizes, resolved = plan.footprints, plan.axes_mm, plan.sizes, plan.resolved
     top_box, boxes = plan.top_box_mm, plan.region_boxes
     top = float(scene.grid.dimension_mm[1])
-    volume = FixedAxesVolume(scene.grid, scene.phantom, fps.union_probe(scene.grid), sizes, axes,
-                             mirror_xz_mm=plan.mirror_xz_mm, symmetry_planes=plan.symmetry_planes)
+    volume = Volume(scene.grid, scene.phantom, fps.union_probe(scene.grid), sizes, axes_mm=axes,
+                      mirror_xz_mm=plan.mirror_xz_mm,
+                      symmetry_planes=plan.symmetry_planes or {}, comm=MPI.COMM_SELF)
     lat, elev = fps.lateral_axis, 2 - fps.lateral_axis
     components = (1,) if resolved.contact == "frictionless" else (0, 1, 2)
 

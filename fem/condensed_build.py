@@ -135,57 +135,6 @@ def footprint_axes(grid: Grid, phantom: Phantom, footprints: FootprintSet, sizes
     return tuple(axes)
 
 
-def mirror_reflect(axes_mm, mirror_xz_mm):
-    """Box layers with a mirrored Kuhn split for a mesh symmetric about planes x, z = c.
-
-    As :class:`fem.Volume` does about its probe's centre: along x and z, the boxes
-    whose midpoint lies below the plane are mirrored (none along y).
-
-    Returns
-    -------
-    tuple of 3 (n_i,) ndarray of bool
-    """
-    planes = (float(mirror_xz_mm[0]), -np.inf, float(mirror_xz_mm[1]))
-    return tuple(0.5 * (np.asarray(a)[1:] + np.asarray(a)[:-1]) < c
-                 for a, c in zip(axes_mm, planes, strict=True))
-
-
-class FixedAxesVolume(Volume):
-    """A :class:`fem.Volume` on given node axes (same mesh for every probe position).
-
-    Parameters
-    ----------
-    grid, phantom, probe, sizes
-        As for :class:`fem.Volume`; ``probe`` is the footprint a full :class:`fem.FEM`
-        solve on this volume pushes.
-    axes_mm : tuple of 3 ndarray
-        Node coordinates along x, y, z (e.g. :func:`footprint_axes`).
-    mirror_xz_mm : (2,) float, optional
-        (x, z) of the planes the Kuhn split is mirrored about (:func:`mirror_reflect`);
-        default the probe's centre, as in :class:`fem.Volume`.
-    symmetry_planes : dict of int to float, optional
-        World axis -> plane (mm) of a cut model (``axes_mm`` start on it); a full
-        :class:`fem.FEM` solve then holds the normal displacement there at zero.
-    comm : MPI communicator
-        Default ``MPI.COMM_SELF``: the condensation runs serially.
-    """
-
-    def __init__(self, grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes, axes_mm, *,
-                 mirror_xz_mm=None, symmetry_planes=None, comm=MPI.COMM_SELF):
-        start = time.perf_counter()
-        self.grid, self.phantom, self.probe, self.sizes = grid, phantom, probe, sizes
-        self.symmetry_planes = {int(k): float(v) for k, v in (symmetry_planes or {}).items()}
-        self.symmetry = (0 in self.symmetry_planes, 2 in self.symmetry_planes)
-        self.axes_mm = tuple(np.asarray(a, float) for a in axes_mm)
-        if mirror_xz_mm is None:
-            mirror_xz_mm = (probe.centre_mm[0], probe.centre_mm[2])
-        self.reflect = mirror_reflect(self.axes_mm, mirror_xz_mm)
-        self.comm = comm
-        self.mesh = self._make_mesh(comm)
-        self._tag_cells()
-        self.timings = {"mesh_s": time.perf_counter() - start}
-
-
 def cell_materials(axes_mm, phantom: Phantom, reflect=None) -> np.ndarray:
     """(C, 2) E (kPa) and nu at the midpoint of every Kuhn tetrahedron (pure NumPy).
 

@@ -16,10 +16,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fem import cache, presets
-from fem.condensed_build import FootprintSet, cell_materials, footprint_axes, mirror_reflect
+from fem.condensed_build import FootprintSet, cell_materials, footprint_axes
 from fem.lattice import TensorField
 from fem.model import ELEMENT_DEGREE, check_depth
 from fem.probe import Probe
+from fem.volume import mirror_reflect
 from phantoms.errors import SceneError
 from phantoms.scene import Scene
 

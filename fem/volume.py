@@ -97,6 +97,28 @@ def check_materials(phantom: Phantom, incompressible_ok: bool) -> None:
                              f"{name}.nu")
 
 
+def mirror_reflect(axes_mm, mirror_xz_mm):
+    """Box layers with a mirrored Kuhn split for a mesh symmetric about planes x, z = c.
+
+    Along x and z, the boxes whose midpoint lies below the plane are mirrored (none
+    along y), see :func:`fem.lattice.kuhn_tetrahedra`.
+
+    Parameters
+    ----------
+    axes_mm : tuple of 3 ndarray
+        Node coordinates along x, y, z, mm.
+    mirror_xz_mm : (2,) float
+        (x, z) of the mirror planes, mm.
+
+    Returns
+    -------
+    tuple of 3 (n_i,) ndarray of bool
+    """
+    planes = (float(mirror_xz_mm[0]), -np.inf, float(mirror_xz_mm[1]))
+    return tuple(0.5 * (np.asarray(a)[1:] + np.asarray(a)[:-1]) < c
+                 for a, c in zip(axes_mm, planes, strict=True))
+
+
 class Volume:
     """A graded tetrahedral mesh of the block with material tags and DG0 E, nu.
 
@@ -108,6 +130,14 @@ class Volume:
     sizes : MeshSizes
     symmetry : (2,) tuple of bool
         Mesh only the half ``x >= probe x`` (first flag) and/or ``z >= probe z``.
+    axes_mm : tuple of 3 ndarray, optional
+        Node coordinates to use instead of the graded ones (e.g. a band of nodes
+        through every footprint edge of a probe path, :mod:`fem.condensed_build`).
+    mirror_xz_mm : (2,) float, optional
+        (x, z) of the planes the Kuhn split is mirrored about; default the probe's centre.
+    symmetry_planes : dict of int to float, optional
+        World axis -> plane (mm) of a cut model whose ``axes_mm`` start on it;
+        default from ``symmetry`` and the probe's centre.
     comm : MPI communicator
 
     Attributes
@@ -131,23 +161,28 @@ class Volume:
     """
 
     def __init__(self, grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes, *,
-                 symmetry=(False, False), comm=MPI.COMM_WORLD):
+                 symmetry=(False, False), axes_mm=None, mirror_xz_mm=None,
+                 symmetry_planes=None, comm=MPI.COMM_WORLD):
         start = time.perf_counter()
         self.grid, self.phantom, self.probe, self.sizes = grid, phantom, probe, sizes
-        self.symmetry = tuple(bool(s) for s in symmetry)
-        self.symmetry_planes = {
-            axis: float(probe.centre_mm[axis])
-            for axis, flag in zip((0, 2), self.symmetry, strict=True)
-            if flag
-        }
-        self.axes_mm = build_axes(grid, phantom, probe, sizes, self.symmetry)
+        if symmetry_planes is None:
+            symmetry_planes = {
+                axis: probe.centre_mm[axis]
+                for axis, flag in zip((0, 2), symmetry, strict=True)
+                if flag
+            }
+        self.symmetry_planes = {int(k): float(v) for k, v in symmetry_planes.items()}
+        self.symmetry = (0 in self.symmetry_planes, 2 in self.symmetry_planes)
+        if axes_mm is None:
+            self.axes_mm = build_axes(grid, phantom, probe, sizes, self.symmetry)
+        else:
+            self.axes_mm = tuple(np.asarray(a, float) for a in axes_mm)
         # boxes on the low side of the probe's planes get the mirrored Kuhn split, so
         # every footprint edge sees the same tetrahedra (the mesh is mirror-symmetric
         # about the probe): P2 is markedly less accurate at edges of the other orientation
-        self.reflect = tuple(
-            0.5 * (a[1:] + a[:-1]) < (probe.centre_mm[i] if i != 1 else -np.inf)
-            for i, a in enumerate(self.axes_mm)
-        )
+        if mirror_xz_mm is None:
+            mirror_xz_mm = (probe.centre_mm[0], probe.centre_mm[2])
+        self.reflect = mirror_reflect(self.axes_mm, mirror_xz_mm)
         self.comm = comm
         self.mesh = self._make_mesh(comm)
         self._tag_cells()

@@ -264,13 +264,18 @@ def solve_reference(scene: Scene, depth_mm: float, config: Config) -> Reference:
 
 
 def measure(scene: Scene, config: Config, reference: Reference, depth_mm: float,
-            repeats: int = 1) -> Result:
+            repeats: int = 1, *, process_peak: bool = False) -> Result:
     """Cost and error of ``config`` against ``reference`` in this process.
 
     ``peak_mb`` is the RSS increase during the solve, a lower bound (memory freed
-    by earlier solves is reused); :func:`measure_isolated` gives the true peak.
+    by earlier solves is reused), or with ``process_peak`` the process's max RSS
+    right after the solves (what :func:`measure_isolated` uses in a fresh process).
     """
+    import resource
+
     deformation, wall, peak = timed_solve(scene, config, depth_mm, repeats)
+    if process_peak:
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     err_um = 1e3 * np.linalg.norm(
         deformation.displacement_at(reference.born_mm) - reference.displacement_mm, axis=1)
     frame = pipeline.simulate(scene, deformation=deformation)
@@ -285,21 +290,22 @@ def measure(scene: Scene, config: Config, reference: Reference, depth_mm: float,
 
 
 _CHILD = """
-import json, pickle, resource, sys
+import json, pickle, sys
 from sonofem import bench
 scene = pickle.load(open(sys.argv[1], "rb"))
 config = bench.Config(**json.loads(sys.argv[2]))
 r = bench.measure(scene, config, bench.Reference.load(sys.argv[3]), float(sys.argv[4]),
-                  int(sys.argv[5]))
-out = {k: v for k, v in r.__dict__.items() if k != "config"}
-out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps(out))
+                  int(sys.argv[5]), process_peak=True)
+print(json.dumps({k: v for k, v in r.__dict__.items() if k != "config"}))
 """
 
 
 def measure_isolated(scene_pickle, config: Config, reference_npz, depth_mm: float,
                      repeats: int = 1) -> Result:
-    """:func:`measure` in a fresh Python process; ``peak_mb`` is that process's max RSS."""
+    """:func:`measure` in a fresh Python process; ``peak_mb`` is its max RSS after the solve.
+
+    That includes the imports (about 200 MB of Python, dolfinx and PETSc).
+    """
     import json
     import subprocess
     import sys
@@ -325,18 +331,76 @@ def scene_depth_mm(scene: Scene) -> float:
     return float(scene.indentation_mm)
 
 
-def tradeoff(scene: Scene, configs, reference: Config, *, repeats: int = 1):
-    """(Reference, list of Result) for every configuration at the scene's depth."""
+def tradeoff(scene: Scene, configs, reference: Config, *, repeats: int = 1, workdir=None):
+    """(Reference, list of Result) for every configuration at the scene's depth.
+
+    The reference is solved once, here. With ``workdir`` (a folder) each
+    configuration runs in its own process (:func:`measure_isolated`, true peak
+    memory) and the reference is kept there as ``reference.npz``; without, all run
+    in this process (:func:`measure`).
+    """
+    import pickle
+
     depth = scene_depth_mm(scene)
     ref = solve_reference(scene, depth, reference)
-    return ref, [measure(scene, c, ref, depth, repeats) for c in configs]
+    if workdir is None:
+        return ref, [measure(scene, c, ref, depth, repeats) for c in configs]
+    work = Path(workdir)
+    ref.save(work / "reference.npz")
+    (work / "scene.pickle").write_bytes(pickle.dumps(scene))
+    return ref, [measure_isolated(work / "scene.pickle", c, work / "reference.npz", depth,
+                                  repeats) for c in configs]
+
+
+def symmetry_saving(scene: Scene, config: Config, *, repeats: int = 1) -> dict:
+    """Cost of the symmetric part against the full model, and their difference.
+
+    Returns
+    -------
+    dict
+        ``symmetric_s`` and ``full_s`` (median wall s), ``symmetric_dofs``,
+        ``full_dofs``, ``max_difference_um`` and ``max_displacement_um`` (over the
+        zone's scatterers at their reference positions), ``force_difference``
+        (relative).
+    """
+    depth = scene_depth_mm(scene)
+    sym, sym_s, _ = timed_solve(scene, replace(config, symmetry=True), depth, repeats)
+    full, full_s, _ = timed_solve(scene, replace(config, symmetry=False), depth, repeats)
+    frame = pipeline.simulate(scene, deformation=sym)
+    born = analysis.reference_positions_mm(scene.grid, frame.scatterers)
+    u_sym, u_full = sym.displacement_at(born), full.displacement_at(born)
+    return {"symmetric_s": sym_s, "full_s": full_s, "symmetric_dofs": sym.dofs,
+            "full_dofs": full.dofs,
+            "max_difference_um": 1e3 * float(np.abs(u_sym - u_full).max()),
+            "max_displacement_um": 1e3 * float(np.abs(u_full).max()),
+            "force_difference": sym.reaction_force_n / full.reaction_force_n - 1}
+
+
+def speckle_region(scene: Scene, image, margin_mm: float = 1.0) -> np.ndarray:
+    """(M, K) bool mask of the envelope where the tissue is that under the probe.
+
+    Points whose echogenicity equals the tissue's just under the probe, at least
+    ``margin_mm`` away from any other object and from the probe face, in the
+    reference (undeformed) frame.
+    """
+    from scipy.ndimage import binary_erosion
+
+    depth, lateral = np.meshgrid(image.rf_depth_mm, image.rf_lateral_mm, indexing="ij")
+    probe = np.stack([lateral.ravel(), np.zeros(depth.size), depth.ravel()], axis=1)
+    weight = scene.phantom.weight(scene.zone.probe_to_world(probe)).reshape(depth.shape)
+    below = np.asarray(scene.zone.position_mm, float) + 0.5 * scene.zone.depth_direction
+    mask = np.isclose(weight, scene.phantom.weight(below[None, :])[0])
+    steps = [max(1, int(round(margin_mm / float(np.diff(axis)[0]))))
+             for axis in (image.rf_depth_mm, image.rf_lateral_mm)]
+    mask = binary_erosion(mask, np.ones((2 * steps[0] + 1, 2 * steps[1] + 1), bool))
+    return mask & (depth >= margin_mm)
 
 
 def density_study(scene: Scene, samples_per_cell, *, repeats: int = 1) -> list[dict]:
     """Envelope SNR and time of the undeformed frame against ``SamplesPerCell``.
 
-    The SNR is measured on the whole envelope (the thesis scenes' inclusion lowers
-    it; a homogeneous region is what :func:`imaging.metrics.envelope_snr` expects).
+    The SNR is that of the homogeneous tissue under the probe
+    (:func:`speckle_region`); 1.913 for fully developed speckle.
 
     Returns
     -------
@@ -352,27 +416,41 @@ def density_study(scene: Scene, samples_per_cell, *, repeats: int = 1) -> list[d
         for _ in range(max(1, repeats)):
             frame = pipeline.simulate(s, deform=False, depth_mm=0.0)
             seconds.append(frame.timings_s["scatterers"] + frame.timings_s["bmode"])
+        region = np.asarray(frame.image.envelope)[speckle_region(s, frame.image)]
         rows.append({"samples_per_cell": int(n), "scatterers": len(frame.scatterers),
-                     "snr": metrics.envelope_snr(frame.image.envelope),
-                     "seconds": float(np.median(seconds))})
+                     "snr": metrics.envelope_snr(region), "seconds": float(np.median(seconds))})
     return rows
 
 
-def image_size_study(scene: Scene, sizes, *, repeats: int = 1) -> list[dict]:
-    """B-mode time against the display size ``(pixels_lateral, pixels_axial)``.
+def image_size_study(scene: Scene, zone_sizes_mm, *, pixels_per_mm: float = 10.0,
+                     repeats: int = 1) -> list[dict]:
+    """Time of the undeformed frame against the image size (zone Width x Depth).
+
+    The display keeps ``pixels_per_mm`` (the thesis: 120 x 150 pixels for 12 x 15 mm).
+    Zones that would leave the block are skipped.
 
     Returns
     -------
     list of dict
-        ``pixels`` (lateral, axial) and ``bmode_s`` (median of ``repeats``).
+        ``size_mm`` (width, depth), ``pixels`` (lateral, axial), ``scatterers``,
+        ``scatterers_s`` and ``bmode_s`` (medians of ``repeats``).
     """
     rows = []
-    for lateral, axial in sizes:
-        s = replace(scene, imaging=replace(scene.imaging, pixels_lateral=int(lateral),
-                                           pixels_axial=int(axial)))
-        seconds = [pipeline.simulate(s, deform=False, depth_mm=0.0).timings_s["bmode"]
-                   for _ in range(max(1, repeats))]
-        rows.append({"pixels": (int(lateral), int(axial)), "bmode_s": float(np.median(seconds))})
+    dim = np.asarray(scene.grid.dimension_mm, float)
+    for width, depth in zone_sizes_mm:
+        zone = replace(scene.zone, width_mm=float(width), depth_mm=float(depth))
+        corners = zone.corners_mm()
+        if corners.min() < -1e-9 or (corners > dim + 1e-9).any():
+            continue
+        pixels = (int(round(width * pixels_per_mm)), int(round(depth * pixels_per_mm)))
+        s = replace(scene, zone=zone, imaging=replace(
+            scene.imaging, pixels_lateral=pixels[0], pixels_axial=pixels[1]))
+        frames = [pipeline.simulate(s, deform=False, depth_mm=0.0)
+                  for _ in range(max(1, repeats))]
+        rows.append({"size_mm": (float(width), float(depth)), "pixels": pixels,
+                     "scatterers": len(frames[-1].scatterers),
+                     "scatterers_s": float(np.median([f.timings_s["scatterers"] for f in frames])),
+                     "bmode_s": float(np.median([f.timings_s["bmode"] for f in frames]))})
     return rows
 
 
@@ -389,8 +467,8 @@ def result_table(results, reference: Reference) -> str:
         lines.append(f"| {r.config.label} | {r.dofs:,} | {r.wall_s:.2f} | {r.peak_mb:.0f} | "
                      f"{r.force_n:.4f} | {r.rms_um:.1f} | {r.max_um:.1f} | {r.ncc:.4f} | {inc} |")
     inc = "-" if np.isnan(reference.inclusion_mm) else f"{reference.inclusion_mm:.2f}"
-    lines.append(f"| reference {reference.config.label} | {reference.dofs:,} | "
-                 f"{reference.wall_s:.2f} | | {reference.frame.force_n:.4f} | 0 | 0 | 1 | {inc} |")
+    lines.append(f"| reference {reference.label} | {reference.dofs:,} | "
+                 f"{reference.wall_s:.2f} | | {reference.force_n:.4f} | 0 | 0 | 1 | {inc} |")
     return "\n".join(lines)
 
 
@@ -405,8 +483,11 @@ def density_table(rows) -> str:
 
 def image_size_table(rows) -> str:
     """Markdown table of :func:`image_size_study` rows."""
-    lines = ["| pixels (lateral x axial) | B-mode s |", "|---|---|"]
-    lines += [f"| {r['pixels'][0]} x {r['pixels'][1]} | {r['bmode_s']:.3f} |" for r in rows]
+    lines = ["| zone W x D mm | pixels | scatterers | scatterers s | B-mode s |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {r['size_mm'][0]:g} x {r['size_mm'][1]:g} | {r['pixels'][0]} x "
+              f"{r['pixels'][1]} | {r['scatterers']:,} | {r['scatterers_s']:.3f} | "
+              f"{r['bmode_s']:.3f} |" for r in rows]
     return "\n".join(lines)
 
 
@@ -449,12 +530,11 @@ def pareto_plot(results, path) -> Path:
 
 
 QUICK_SAMPLES, FULL_SAMPLES = (1, 27), (1, 3, 9, 27, 81, 243)
-QUICK_SIZES, FULL_SIZES = ((60, 75), (120, 150)), ((60, 75), (120, 150), (240, 300),
-                                                   (480, 600))
+QUICK_SIZES, FULL_SIZES = ((6, 7.5), (12, 15)), ((6, 7.5), (12, 15), (24, 20))
 
 
 def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=None,
-        reference: Config | None = None) -> str:
+        reference: Config | None = None, isolate: bool = True) -> str:
     """The whole study of ``scene``: tables (markdown, returned) and ``outdir/pareto.png``.
 
     Parameters
@@ -462,26 +542,33 @@ def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=
     scene : Scene
         Needs an ``Indentation``.
     outdir : str or Path
-        Created if needed; gets ``pareto.png`` and ``bench.md``.
+        Created if needed; gets ``pareto.png``, ``bench.md`` and ``reference.npz``.
     quick : bool
         The short grid of :func:`configurations` and :func:`reference_config`.
     repeats : int
         Timed repeats per configuration (the median is reported).
     configs, reference : optional
         Override the grid and the reference configuration.
+    isolate : bool
+        Each configuration in its own process (true peak memory).
     """
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     ref, results = tradeoff(scene, configs or configurations(quick),
-                            reference or reference_config(quick), repeats=repeats)
+                            reference or reference_config(quick), repeats=repeats,
+                            workdir=out if isolate else None)
     density = density_study(scene, QUICK_SAMPLES if quick else FULL_SAMPLES, repeats=repeats)
     sizes = image_size_study(scene, QUICK_SIZES if quick else FULL_SIZES, repeats=repeats)
     pareto_plot(results, out / "pareto.png")
+    memory = "max RSS of the process" if isolate else "RSS increase during the solve"
     text = "\n\n".join([
-        f"Depth {scene_depth_mm(scene):g} mm; errors against the reference (last row), "
-        f"over {len(ref.born_mm):,} scatterers of the zone.",
+        f"Depth {scene_depth_mm(scene):g} mm; errors against the reference (last row) over "
+        f"the {len(ref.born_mm):,} scatterers of its zone; wall s: median of {repeats} "
+        f"fem.solve; peak MB: {memory}.",
         result_table(results, ref),
+        "Scatterer density (undeformed frame; SNR of the homogeneous tissue, Rayleigh 1.913):",
         density_table(density),
+        "Image size (undeformed frame, 10 pixels per mm):",
         image_size_table(sizes),
     ]) + "\n"
     (out / "bench.md").write_text(text)

@@ -10,15 +10,15 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from mpi4py import MPI
 
 import phantoms as ph
 import scatterers
-from fem import FEM, MeshSizes
+from fem import FEM, MeshSizes, Volume
 from fem import cache as fem_cache
 from fem.condensed import ProbeResponse
 from fem.condensed_build import (
     FACTORISATIONS,
-    FixedAxesVolume,
     FootprintSet,
     band_nodes,
     footprint_axes,
@@ -66,9 +66,9 @@ def full_solve(scene, response, centre_xz, depth_mm):
     """The same patch solved directly (Dirichlet condition on the footprint) on the same mesh."""
     fps = FootprintSet((centre_xz,), *response.footprint_mm, response.lateral_axis)
     probe = fps.probe(centre_xz, scene.grid.dimension_mm[1])
-    volume = FixedAxesVolume(scene.grid, scene.phantom, probe, SIZES, response.axes_mm,
-                             mirror_xz_mm=response.mirror_xz_mm,
-                             symmetry_planes=response.symmetry_planes)
+    volume = Volume(scene.grid, scene.phantom, probe, SIZES, axes_mm=response.axes_mm,
+                      mirror_xz_mm=response.mirror_xz_mm,
+                      symmetry_planes=response.symmetry_planes or {}, comm=MPI.COMM_SELF)
     model = FEM(volume, element="P2", contact=response.contact, solver="mumps")
     try:
         return model.solve(depth_mm)
