@@ -32,7 +32,6 @@
 import os
 import time
 import warnings
-from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -44,15 +43,10 @@ import numpy as np  # noqa: E402
 
 import fem  # noqa: E402
 import phantoms  # noqa: E402
-from sonofem import analysis, pipeline  # noqa: E402
+from sonofem import analysis, notebook, pipeline  # noqa: E402
 
-try:
-    HERE = Path(__file__).resolve().parent
-except NameError:  # inside Jupyter
-    HERE = Path.cwd()
-ROOT = HERE.parent if (HERE.parent / "examples").is_dir() else HERE
-OUT = Path(os.environ.get("SONOFEM_NOTEBOOK_OUT", HERE / "_out"))
-OUT.mkdir(parents=True, exist_ok=True)
+ROOT = notebook.REPO_ROOT
+OUT = notebook.output_dir()
 START = time.perf_counter()
 
 DEPTHS_MM = [0.0, 2.5, 4.5]

@@ -37,7 +37,6 @@ import os
 import time
 import warnings
 from dataclasses import replace
-from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -50,15 +49,10 @@ import numpy as np  # noqa: E402
 import fem  # noqa: E402
 import phantoms  # noqa: E402
 from imaging import metrics  # noqa: E402
-from sonofem import analysis, pipeline  # noqa: E402
+from sonofem import analysis, notebook, pipeline  # noqa: E402
 
-try:
-    HERE = Path(__file__).resolve().parent
-except NameError:  # inside Jupyter
-    HERE = Path.cwd()
-ROOT = HERE.parent if (HERE.parent / "examples").is_dir() else HERE
-OUT = Path(os.environ.get("SONOFEM_NOTEBOOK_OUT", HERE / "_out"))
-OUT.mkdir(parents=True, exist_ok=True)
+ROOT = notebook.REPO_ROOT
+OUT = notebook.output_dir()
 START = time.perf_counter()
 
 scene = phantoms.load_scene(ROOT / "examples" / "thesis_homogeneous.json")

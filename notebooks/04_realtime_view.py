@@ -39,10 +39,10 @@ import numpy as np
 
 import imaging
 import phantoms
-from sonofem import realtime
+from sonofem import notebook, realtime
 
 T0 = time.perf_counter()
-ROOT = Path(__file__).resolve().parents[1] if "__file__" in globals() else Path.cwd().parent
+ROOT = notebook.REPO_ROOT
 scene = phantoms.load_scene(ROOT / "examples" / "thesis_homogeneous.json")
 scene = replace(scene, fem=replace(scene.fem, preset="fast"))  # P2, 0.5 mm under the probe
 STEP_MM = 0.5
@@ -138,7 +138,7 @@ if "get_ipython" in globals():  # in Jupyter: the sliders
     interactive()
 else:  # as a script: a few frames to PNG, and the checks
     render(1.0, 0.0)  # warm-up (imports, PSF kernels)
-    out_dir = os.environ.get("SONOFEM_NOTEBOOK_OUT", str(ROOT / "notebooks" / "_out"))
+    out_dir = notebook.output_dir()
     times = render_to_png(out_dir)
     print(f"per-frame time: median {1e3 * np.median(times):.1f} ms, max {1e3 * times.max():.1f} ms "
           f"({len(times)} frames, PNGs in {out_dir})")

@@ -534,8 +534,8 @@ QUICK_SIZES, FULL_SIZES = ((6, 7.5), (12, 15)), ((6, 7.5), (12, 15), (24, 20))
 
 
 def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=None,
-        reference: Config | None = None, isolate: bool = True) -> str:
-    """The whole study of ``scene``: tables (markdown, returned) and ``outdir/pareto.png``.
+        reference: Config | None = None, isolate: bool = True) -> tuple[str, list[Result]]:
+    """The whole study of ``scene``: tables and ``outdir/pareto.png``.
 
     Parameters
     ----------
@@ -551,6 +551,12 @@ def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=
         Override the grid and the reference configuration.
     isolate : bool
         Each configuration in its own process (true peak memory).
+
+    Returns
+    -------
+    text : str
+        The markdown tables (also written to ``outdir/bench.md``).
+    results : list of Result
     """
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
@@ -572,4 +578,4 @@ def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=
         image_size_table(sizes),
     ]) + "\n"
     (out / "bench.md").write_text(text)
-    return text
+    return text, results

@@ -158,6 +158,8 @@ def _cmd_sweep(args) -> int:
         frame_io.write_force_depth(frames, stage / f"{table}.csv", stage / f"{table}.png",
                                    positions_mm=lateral)
     out = Path(args.output)
+    for i in range(len(frames)):
+        print(out / f"frame_{i:03d}.png")
     for name in ("montage.png", "sweep.gif", f"{table}.csv", f"{table}.png"):
         print(out / name)
     return 0
@@ -192,7 +194,7 @@ def _cmd_bench(args) -> int:
     from sonofem import bench
 
     scene = _scene(args)
-    text = bench.run(scene, args.output, quick=args.quick, repeats=args.repeats)
+    text, _ = bench.run(scene, args.output, quick=args.quick, repeats=args.repeats)
     print(text, end="")
     print(Path(args.output) / "pareto.png")
     return 0
