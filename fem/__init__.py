@@ -6,6 +6,8 @@ Figure 3.2; :func:`solve` does all three for a scene and returns a
 :class:`Deformation`, whose ``displacement_at`` needs no dolfinx.
 """
 
+import logging
+
 from fem import presets
 from fem.api import build, detect_symmetry, solve
 from fem.deformation import Deformation, FemSolverError, LinearRangeWarning
@@ -13,6 +15,10 @@ from fem.model import FEM
 from fem.presets import MeshSizes, Preset
 from fem.probe import Probe
 from fem.volume import Volume
+
+# ffcx (imported by dolfinx) turns on logging.captureWarnings at import, which sends every
+# warning of the process to the logging module instead of stderr; put Python's default back
+logging.captureWarnings(False)
 
 __all__ = [
     "FEM",

@@ -270,8 +270,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"sonofem: warning: {message}", file=sys.stderr)
+def _report_warnings(caught) -> None:
+    seen = set()
+    for w in caught:
+        text = str(w.message)
+        if text not in seen:
+            seen.add(text)
+            print(f"sonofem: warning: {text}", file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -280,15 +285,20 @@ def main(argv=None) -> int:
     if hasattr(args, "depths"):
         args.depths_given = args.depths is not None
         args.depths = args.depths or "0:4.5:0.5"
-    warnings.showwarning = _show_warning
-    try:
-        return args.func(args)
-    except (SceneError, ValueError) as exc:
-        print(f"sonofem: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("sonofem: interrupted; no output was written under a final name", file=sys.stderr)
-        return 130
+    # warnings are collected (dolfinx routes them to logging otherwise) and printed once each
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            return args.func(args)
+        except (SceneError, ValueError) as exc:
+            print(f"sonofem: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        except KeyboardInterrupt:
+            print("sonofem: interrupted; no output was written under a final name",
+                  file=sys.stderr)
+            return 130
+        finally:
+            _report_warnings(caught)
 
 
 if __name__ == "__main__":
