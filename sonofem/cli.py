@@ -61,7 +61,7 @@ def _cmd_validate(args) -> int:
 
 def _cmd_run(args) -> int:
     from sonofem import frame_io, pipeline
-    from sonofem.output import staged_directory
+    from sonofem.output import shared_staged_directory
 
     scene = _scene(args)
     comm, rank = _rank()
@@ -72,27 +72,27 @@ def _cmd_run(args) -> int:
     if scene.deforms and (not args.no_deform or scene.indentation_mm is None):
         progress("solving the deformation (FEM)")
         deformation = pipeline.solve_deformation(scene, comm=comm)
-        progress(
-            f"deformation solved: depth {deformation.depth_mm:.3f} mm, "
-            f"force {deformation.reaction_force_n:.4f} N"
-        )
+        progress(f"deformation solved: depth {deformation.depth_mm:.3f} mm, "
+                 f"force {deformation.reaction_force_n:.4f} N")
+    frame = None
+    if rank == 0:  # scatterers and image: serial, from the gathered displacement
+        progress("scatterers and B-mode")
+        frame = pipeline.simulate(scene, deform=not args.no_deform, deformation=deformation)
+    xdmf = deformation is not None and not args.no_deform and deformation.depth_mm != 0
+    with shared_staged_directory(args.output, force=args.force, comm=comm) as stage:
+        if xdmf:  # collective under MPI
+            deformation.write_xdmf(stage / "displacement.xdmf")
+        if rank == 0:
+            frame_io.write_frame_png(frame, stage / "bmode.png")
+            frame_io.write_frame_h5(frame, stage / "frame.h5")
     if rank != 0:
         return 0
-    progress("scatterers and B-mode")
-    frame = pipeline.simulate(scene, deform=not args.no_deform, deformation=deformation)
-    with staged_directory(args.output, force=args.force) as stage:
-        frame_io.write_frame_png(frame, stage / "bmode.png")
-        frame_io.write_frame_h5(frame, stage / "frame.h5")
-        if frame.deformation is not None:
-            frame.deformation.write_xdmf(stage / "displacement.xdmf")
     out = Path(args.output)
-    progress(
-        f"{len(frame.scatterers)} scatterers; stage times "
-        + ", ".join(f"{k} {v:.2f} s" for k, v in frame.timings_s.items())
-    )
+    progress(f"{len(frame.scatterers)} scatterers; stage times "
+             + ", ".join(f"{k} {v:.2f} s" for k, v in frame.timings_s.items()))
     print(out / "bmode.png")
     print(out / "frame.h5")
-    if frame.deformation is not None:
+    if xdmf:
         print(out / "displacement.xdmf")
     return 0
 

@@ -61,3 +61,41 @@ def staged_directory(outdir, *, force: bool = False):
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+
+
+@contextlib.contextmanager
+def shared_staged_directory(outdir, *, force: bool = False, comm=None):
+    """:func:`staged_directory` for every rank of ``comm``: rank 0 owns it, all may write.
+
+    Rank 0 creates the staging folder and broadcasts its path, so collective
+    writers (dolfinx's XDMF) can write into it from every rank; the folder is
+    renamed into place by rank 0 only when every rank finished its block.
+
+    Parameters
+    ----------
+    outdir : str or Path
+    force : bool
+    comm : mpi4py communicator or None
+        None or a single rank: plain :func:`staged_directory`.
+    """
+    if comm is None or comm.size == 1:
+        with staged_directory(outdir, force=force) as stage:
+            yield stage
+        return
+    with contextlib.ExitStack() as stack:
+        stage = None
+        if comm.rank == 0:
+            try:
+                stage = stack.enter_context(staged_directory(outdir, force=force))
+            except SceneError as exc:
+                stage = exc
+        stage = comm.bcast(stage, root=0)
+        if isinstance(stage, Exception):
+            raise stage
+        failed = None
+        try:
+            yield stage
+        except BaseException as exc:
+            failed = exc
+        if any(comm.allgather(failed is not None)):
+            raise failed or RuntimeError("another MPI rank failed while writing its outputs")

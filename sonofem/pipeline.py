@@ -107,6 +107,8 @@ def simulate(
         deformation = solve_deformation(scene, depth_mm=depth_mm, force_n=force_n, comm=comm)
         if deformation is not None:
             timings["deformation"] = time.perf_counter() - start
+    if deformation is not None and "deformation" not in timings:  # solved by the caller
+        timings.update({f"fem_{k.removesuffix('_s')}": v for k, v in deformation.timings.items()})
     grid, zone, weight = scene.grid, scene.zone, scene.phantom.weight
     start = time.perf_counter()
     if deform:
