@@ -160,6 +160,23 @@ class AcquisitionZone:
         )
 
 
+def separating_axes(rotation) -> np.ndarray:
+    """(K, 3) unit axes of the separating-axis test of a rotated box against AABBs.
+
+    The 3 world axes, the 3 box axes (columns of ``rotation``) and their non-zero
+    cross products (parallel pairs are covered by the face axes); K <= 15.
+    """
+    rotation = np.asarray(rotation, float)
+    axes = [np.eye(3)[a] for a in range(3)] + [rotation[:, b] for b in range(3)]
+    for a in range(3):
+        for b in range(3):
+            cross = np.cross(np.eye(3)[a], rotation[:, b])
+            norm = np.linalg.norm(cross)
+            if norm > 1e-9:
+                axes.append(cross / norm)
+    return np.array(axes)
+
+
 def zone_intersects_boxes(zone: AcquisitionZone, lower_mm, upper_mm) -> np.ndarray:
     """Exact test of which axis-aligned boxes intersect (or touch) the zone box.
 
@@ -183,12 +200,8 @@ def zone_intersects_boxes(zone: AcquisitionZone, lower_mm, upper_mm) -> np.ndarr
     offset = (lo + hi) / 2 - zone.centre_mm
     rot = zone.rotation
     zone_half = zone.half_extents_mm
-    axes = [np.eye(3)[i] for i in range(3)] + [rot[:, i] for i in range(3)]
-    axes += [np.cross(np.eye(3)[i], rot[:, j]) for i in range(3) for j in range(3)]
     separated = np.zeros(len(offset), dtype=bool)
-    for axis in axes:
-        if np.dot(axis, axis) < 1e-24:
-            continue
+    for axis in separating_axes(rot):
         zone_r = np.sum(zone_half * np.abs(axis @ rot))
         box_r = box_half @ np.abs(axis)
         separated |= np.abs(offset @ axis) > zone_r + box_r + 1e-12 * (1 + zone_r)

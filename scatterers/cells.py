@@ -13,7 +13,7 @@ import numpy as np
 
 from phantoms.errors import SceneError
 from phantoms.scene import Grid
-from phantoms.zone import AcquisitionZone
+from phantoms.zone import AcquisitionZone, separating_axes
 from scatterers.tiles import _check
 
 #: Relative tolerance on ``Dimension / CellDim`` being a whole number.
@@ -68,18 +68,6 @@ def cell_index(ijk: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
     return ijk[:, 2] + ijk[:, 1] * np.int64(nz) + ijk[:, 0] * np.int64(nz * ny)
 
 
-def _separating_axes(rotation: np.ndarray) -> np.ndarray:
-    """(K, 3) unit axes of the AABB/OBB separating-axis test (K <= 15)."""
-    axes = [np.eye(3)[a] for a in range(3)] + [rotation[:, b] for b in range(3)]
-    for a in range(3):
-        for b in range(3):
-            cross = np.cross(np.eye(3)[a], rotation[:, b])
-            norm = np.linalg.norm(cross)
-            if norm > 1e-9:  # parallel pairs are covered by the face axes
-                axes.append(cross / norm)
-    return np.array(axes)
-
-
 def intersecting_cells(
     zone: AcquisitionZone, shape: tuple[int, int, int], cell_mm: float
 ) -> Iterator[np.ndarray]:
@@ -112,7 +100,7 @@ def intersecting_cells(
     hi = np.minimum(np.floor((centre + reach) / cell_mm).astype(np.int64) + 1, np.array(shape) - 1)
     if np.any(hi < lo):
         return
-    axes = _separating_axes(rot)
+    axes = separating_axes(rot)
     radius = 0.5 * cell_mm * np.abs(axes).sum(1) + np.abs(axes @ rot) @ half + 1e-6 * cell_mm
     offset = axes @ centre
     nk = int(hi[2] - lo[2] + 1)
