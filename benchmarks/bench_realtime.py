@@ -1,9 +1,11 @@
 """Benchmark: real-time deformed frames from the condensed probe response (issue 8).
 
 Precompute (mesh, factorisation, condensation) once for the thesis scene and a
-probe path, then time whole deformed frames along the path: patch solve
-(``G_SS f = d``), superposition (``u = Z[:, S] f``), the scatterer update (steps
-2-5, FEM evaluation included) and the B-mode. The baseline is the pipeline's
+probe path, then the point table (``H``: the response at the scene's scatterers of
+the region, once per scatterer grid), then time whole deformed frames along the
+path: patch solve (``G_SS f = d``), superposition (``u = H[rows, S] f`` at the
+scatterers of the zone's lateral range), the scatterer update (steps 2-5) and the
+B-mode. The baseline is the pipeline's
 full solve per frame (``sonofem.pipeline.simulate``, symmetric quarter model).
 
     .venv/bin/python benchmarks/bench_realtime.py --repeats 3
@@ -50,12 +52,22 @@ def _check(scene, response, centre, depth_mm, sizes):
     model = FEM(volume, element=response.element, contact=response.contact)
     full = model.solve(depth_mm)
     model.release()
-    condensed = response.deformation(centre, depth_mm)
     points = scatterers.extract(scene.grid, realtime.zone_at(scene, centre)).positions_mm
     u_ref = full.displacement_at(points)
-    u_err = np.abs(condensed.displacement_at(points) - u_ref).max() / np.abs(u_ref).max()
-    f_err = abs(condensed.reaction_force_n / full.reaction_force_n - 1.0)
+    u_err = f_err = 0.0
+    for table in (None, realtime.point_table(scene, response)):  # lattice and point paths
+        condensed = response.deformation(centre, depth_mm, points=table)
+        u = condensed.displacement_at(points)
+        u_err = max(u_err, np.abs(u - u_ref).max() / np.abs(u_ref).max())
+        f_err = max(f_err, abs(condensed.reaction_force_n / full.reaction_force_n - 1.0))
     return u_err, f_err
+
+
+def _superposed_rows(unit):
+    """Rows of ``Z`` or ``H`` the unit patch's superposition read (per top dof)."""
+    if unit.points is not None:
+        return 3 * (unit.points.p1 - unit.points.p0)
+    return unit.field.values.size
 
 
 def main(argv=None):
@@ -107,6 +119,9 @@ def main(argv=None):
     assert again.from_cache
     size_mb = response.cache_path.stat().st_size / 1e6
     t = response.timings
+    start = time.perf_counter()
+    table = realtime.frame_table(scene, again)
+    table_s = time.perf_counter() - start
 
     rows = []
     for _ in range(args.repeats):
@@ -117,7 +132,7 @@ def main(argv=None):
             rows.append((total, frame.deformation.timings["patch_solve_s"],
                          frame.deformation.timings["superpose_s"],
                          frame.timings_s["scatterers"], frame.timings_s["bmode"],
-                         len(frame.scatterers)))
+                         len(frame.scatterers), _superposed_rows(frame.deformation.unit)))
     rows = np.array(rows)
     depths = np.linspace(0.1, args.depth_mm, args.positions)
     depth_times = []
@@ -147,10 +162,21 @@ def main(argv=None):
           f" / {t['factor_s']:.1f} / {t['columns_s']:.1f} s |")
     print(f"| cache file | {size_mb:,.0f} MB |")
     print(f"| precompute, warm (read cache) | {warm_s:.2f} s |")
+    lattice_values = again.region_values
+    if table is None:
+        print(f"| point table H: not used (region scatterers x 3 > "
+              f"{realtime.POINT_TABLE_MAX_RATIO} x {lattice_values:,} lattice values; "
+              f"decided in {table_s:.2f} s) | - |")
+    else:
+        print(f"| point table H (region scatterers x 3 = {3 * len(table):,} rows vs "
+              f"{lattice_values:,} lattice values), build | {table_s:.1f} s, "
+              f"{table.response.nbytes / 1e6:,.0f} MB in memory |")
     print(f"| frame along the path, median (min) | {_median_ms(rows[:, 0]):.1f} "
           f"({1e3 * rows[:, 0].min():.1f}) ms |")
     print(f"|   patch solve G_SS f = d | {_median_ms(rows[:, 1]):.2f} ms |")
-    print(f"|   superposition u = Z[:, S] f | {_median_ms(rows[:, 2]):.2f} ms |")
+    what = "Z[:, S] f on the slab" if table is None else "H[rows, S] f at the scatterers"
+    print(f"|   superposition u = {what} | {_median_ms(rows[:, 2]):.2f} ms "
+          f"({int(np.median(rows[:, 6])):,} rows) |")
     print(f"|   scatterers (steps 2-5, field evaluation) | {_median_ms(rows[:, 3]):.2f} ms |")
     print(f"|   B-mode | {_median_ms(rows[:, 4]):.2f} ms |")
     print(f"| scatterers per frame | {int(np.median(rows[:, 5])):,} |")

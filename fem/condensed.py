@@ -11,6 +11,11 @@ the same displacement and force as a full solve with ``u_S = d_S`` prescribed
 (Lagrange multipliers ``f``), to round-off. A depth sequence on one footprint is
 one patch solve scaled (linear model).
 
+For frames, the superposition can instead be done at fixed points (the scene's
+scatterers of the region): :meth:`ProbeResponse.point_table` interpolates ``Z`` there
+once (``H``, :mod:`fem.condensed_points`), and ``u = H[rows, S] f`` is the same
+linear map as evaluating ``Z[:, S] f``, to round-off.
+
 The precomputation is cached on disk (:mod:`fem.cache`), keyed by everything it
 depends on; :class:`PatchDeformation` has the interface of :class:`fem.Deformation`
 that the pipeline uses (``displacement_at``, ``max_abs_displacement_mm``,
@@ -29,6 +34,7 @@ from scipy import linalg
 from fem import cache, presets
 from fem.condensed_build import compute_columns
 from fem.condensed_plan import MARGIN_PER_MM_DEPTH, ResponsePlan, plan_response
+from fem.condensed_points import BoxField, PointTable, PointValues
 from fem.lattice import TensorField
 from fem.model import ELEMENT_DEGREE, check_depth
 from fem.probe import Probe
@@ -51,18 +57,24 @@ class UnitPatch:
         Nodal forces on the patch's top dofs for 1 mm, N (the Lagrange multipliers).
     patch : slice or ndarray of int
         The patch's columns among the response's top dofs.
-    field : TensorField
-        Displacement per mm of depth (mm/mm) on the lateral slab of the region.
+    field : TensorField or fem.condensed_points.BoxField
+        Displacement per mm of depth (mm/mm) on the lateral slab of the region, or
+        (with a point table) superposed on demand on the boxes of queried points.
     stiffness_n_per_mm : float
         Push force per mm of depth, N/mm.
     max_abs_unit_mm : (3,) ndarray
-        Largest nodal |u_x|, |u_y|, |u_z| on the slab per mm of depth.
+        Largest |u_x|, |u_y|, |u_z| per mm of depth on the slab's lattice nodes (or at
+        the point table's points of the slab).
     element : str
     dofs : int
     symmetry_planes : dict of int to float
         World axis -> plane (mm) of the cut model; the field is mirrored about it.
     timings : dict of str to float
-        ``patch_solve_s`` (Cholesky of ``G_SS``), ``superpose_s`` (``Z[:, S] f``).
+        ``patch_solve_s`` (Cholesky of ``G_SS``), ``superpose_s`` (``Z[:, S] f``, or
+        ``H[rows, S] f`` at a point table's points).
+    points : fem.condensed_points.PointValues or None
+        The displacement at the point table's points of the zone's lateral range, when
+        built with one (then ``field`` superposes only the boxes of other points).
     """
 
     centre_mm: tuple
@@ -75,6 +87,7 @@ class UnitPatch:
     dofs: int
     symmetry_planes: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    points: object = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,7 +113,8 @@ class PatchDeformation:
     def max_abs_displacement_mm(self) -> np.ndarray:
         """(3,) bound on |u_x|, |u_y|, |u_z| where the zone can reach, mm.
 
-        The nodal maximum on the slab plus 10 % for the P2 interpolant's overshoot.
+        The maximum on the zone's lateral slab (lattice nodes, or the point table's
+        points) plus 10 %.
         """
         return 1.1 * self.unit.max_abs_unit_mm * abs(self.depth_mm)
 
@@ -139,6 +153,17 @@ class PatchDeformation:
             field there is unknown, never guessed).
         """
         p = np.asarray(points_mm, float).reshape(-1, 3)
+        if self.unit.points is None:
+            u = self._lattice_values(p)
+        else:  # the point table's points, then the lattice for the others
+            found, u = self.unit.points.lookup(p)
+            if not found.all():
+                u[~found] = self._lattice_values(p[~found])
+        u *= self.depth_mm
+        return u
+
+    def _lattice_values(self, p):
+        """(N, 3) unit-depth field at world points ``p`` from the lattice (mirrored)."""
         folded, signs = p.copy(), None
         for axis, plane in self.unit.symmetry_planes.items():  # mirror into the cut model
             below = folded[:, axis] < plane
@@ -160,7 +185,6 @@ class PatchDeformation:
                     f"{self.depth_mm:g} mm depth; precompute the ProbeResponse with a larger "
                     "max_depth_mm"
                 )
-        u *= self.depth_mm
         return u
 
     @property
@@ -242,6 +266,7 @@ class ProbeResponse:
         reflect = mirror_reflect(self.axes_mm, self.mirror_xz_mm)
         self._region_reflect = [r[b0:b1] for r, (b0, b1) in zip(reflect, self.region_boxes,
                                                                  strict=True)]
+        self._locator = None
 
     # -- construction ---------------------------------------------------------------------
 
@@ -298,6 +323,35 @@ class ProbeResponse:
         """Bytes of the condensed arrays (``Z`` and ``G``)."""
         return int(self._z.nbytes + self.compliance.nbytes)
 
+    @property
+    def region_values(self) -> int:
+        """Lattice values (nodes x 3 components) of the region ``Z`` is kept on."""
+        return int(self._z.shape[0] * self._z.shape[2])
+
+    @property
+    def region_locator(self) -> TensorField:
+        """A zero field on the region's mesh (locates points, gives its lattice shape)."""
+        if self._locator is None:
+            shape = [self.degree * (len(a) - 1) + 1 for a in self._region_axes]
+            self._locator = TensorField(self._region_axes, self.degree, np.zeros((*shape, 3)),
+                                        reflect=self._region_reflect)
+        return self._locator
+
+    def point_table(self, points_mm) -> PointTable:
+        """``H`` at fixed reference points (e.g. the scatterers of the region), for frames.
+
+        Parameters
+        ----------
+        points_mm : (N, 3) array_like
+            World mm; those outside the precomputed region are left out.
+
+        Returns
+        -------
+        fem.condensed_points.PointTable
+            Pass it as ``points`` to :meth:`unit_patch`; about ``24 N m`` bytes.
+        """
+        return PointTable(self, points_mm)
+
     def _patch_columns(self, centre_xz_mm):
         x, z = (float(v) for v in centre_xz_mm)
         top = float(self.block_mm[1])
@@ -353,7 +407,8 @@ class ProbeResponse:
         others = [s for i, s in enumerate(shape) if i != lat]
         return np.moveaxis(values.reshape(values.shape[0], *others, 3), 0, lat)
 
-    def unit_patch(self, centre_xz_mm, zone_width_mm: float | None = None) -> UnitPatch:
+    def unit_patch(self, centre_xz_mm, zone_width_mm: float | None = None,
+                   points: PointTable | None = None) -> UnitPatch:
         """The response to the footprint centred at ``centre_xz_mm`` (x, z) pushed 1 mm.
 
         Parameters
@@ -362,6 +417,10 @@ class ProbeResponse:
             Footprint centre on the top face, world mm.
         zone_width_mm : float, optional
             Lateral width of the acquisition zone (default: the footprint's width).
+        points : fem.condensed_points.PointTable, optional
+            With a table (:meth:`point_table`), the displacement is superposed at its
+            points of the zone's lateral slab only (``H[rows, S] f``) and on the boxes
+            of any other point queried; without, on the whole slab of the lattice.
 
         Raises
         ------
@@ -384,6 +443,9 @@ class ProbeResponse:
         # the slab must hold the zone grown by the bound the scatterer update will use
         # (1.1 x nodal max, up to 1.25 x more when exceeded) at the deepest depth
         margin = MARGIN_PER_MM_DEPTH[0] * self.max_depth_mm
+        if points is not None:
+            return self._unit_at_points(probe, forces, cols, comps, margin, points, timings,
+                                        start)
         for _attempt in range(3):
             k0, k1 = self._slab(probe, margin)
             values = self._superpose(forces, cols, k0, k1)
@@ -403,6 +465,36 @@ class ProbeResponse:
             * 2 ** len(self.symmetry_planes),  # the mirrored parts push too
             max_abs_unit_mm=umax, element=self.element, dofs=self.dofs,
             symmetry_planes=dict(self.symmetry_planes), timings=timings,
+        )
+
+    def _unit_at_points(self, probe, forces, cols, comps, margin, table, timings, start):
+        """:meth:`unit_patch` from a point table (the same slab rule, on its points)."""
+        lat = self.lateral_axis
+        c = probe.centre_mm[lat]
+        # grow the range until it holds the zone grown by the bound its own points give
+        # (as on the lattice), superposing only the points it gains each time
+        margin *= 0.5
+        p0 = p1 = int(table.rows(c, c)[0])
+        values = np.empty((0, 3))
+        for _attempt in range(8):
+            half = probe.width_mm / 2.0 + margin
+            q0, q1 = table.rows(c - half, c + half)
+            values = np.concatenate([table.values(forces, cols, q0, p0), values,
+                                     table.values(forces, cols, p1, q1)])
+            p0, p1 = q0, q1
+            umax = np.abs(values).max(axis=0) if len(values) else np.zeros(3)
+            needed = 1.4 * umax[lat] * self.max_depth_mm
+            if needed <= margin or (p0 == 0 and p1 == len(table)):
+                break
+            margin = needed
+        timings["superpose_s"] = time.perf_counter() - start
+        return UnitPatch(
+            centre_mm=tuple(float(v) for v in probe.centre_mm), forces_n=forces, patch=cols,
+            field=BoxField(self, forces, cols), stiffness_n_per_mm=float(
+                -forces[comps == 1].sum()) * 2 ** len(self.symmetry_planes),
+            max_abs_unit_mm=umax, element=self.element, dofs=self.dofs,
+            symmetry_planes=dict(self.symmetry_planes), timings=timings,
+            points=PointValues(table, p0, p1, values),
         )
 
     def deformation(self, centre_xz_mm, depth_mm: float, **kwargs) -> PatchDeformation:

@@ -3,14 +3,18 @@
 Both use the condensed probe response (:class:`fem.condensed.ProbeResponse`,
 computed once per scene and cached on disk): each frame is a small dense patch
 solve, a superposition, the scatterer update of the thesis (steps 2-5) and the
-convolution B-mode. The scatterers come from the scene's fixed per-cell streams,
-so frames are spatially coherent: a scatterer seen by two overlapping zones has
-the same identity and amplitude in both.
+convolution B-mode. When the scatterers are no denser than the mesh's lattice, the
+superposition is done directly at the scene's scatterers of the region the zone
+can reach (:func:`point_table`, built once per response and scatterer grid, in
+memory) rather than on the lattice. The scatterers come from the scene's fixed
+per-cell streams, so frames are spatially coherent: a scatterer seen by two
+overlapping zones has the same identity and amplitude in both.
 """
 
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import replace
 
 import numpy as np
@@ -118,6 +122,84 @@ def probe_response(scene: Scene, positions_mm, *, max_depth_mm: float, sizes=Non
                                    cache_dir=cache_dir, use_cache=use_cache)
 
 
+_TABLES = weakref.WeakKeyDictionary()  # response -> {grid: [points or PointTable, worth]}
+
+
+def region_scatterers_mm(grid, response) -> np.ndarray:
+    """(N, 3) reference positions (mm) of the grid's scatterers the response's region holds.
+
+    The region's box, mirrored about the response's symmetry planes (the model is cut
+    there: the scatterers on the other side are served by reflection).
+    """
+    axes = response.region_locator.axes_mm
+    lo = np.array([a[0] for a in axes])
+    hi = np.array([a[-1] for a in axes])
+    for axis, plane in response.symmetry_planes.items():
+        lo[axis] = min(lo[axis], 2.0 * plane - hi[axis])
+    cell = float(grid.cell_dim_mm)
+    n = np.rint(np.asarray(grid.dimension_mm, float) / cell).astype(np.int64)
+    first = np.clip(np.floor(lo / cell).astype(np.int64), 0, n - 1)
+    last = np.clip(np.ceil(hi / cell).astype(np.int64), first + 1, n)
+    ijk = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(first, last, strict=True)],
+                               indexing="ij"), -1).reshape(-1, 3)
+    pos = scatterers.cell_scatterers(grid, ijk).positions_mm
+    inside = ((pos >= lo - 1e-9) & (pos <= hi + 1e-9)).all(axis=1)
+    return pos[inside]
+
+
+POINT_TABLE_MAX_RATIO = 1.25
+"""Frames use the point table when it has at most this many rows per lattice value.
+
+A row of ``H`` (one scatterer component) costs what a lattice value of ``Z`` costs in
+the superposition, and the table also saves the field evaluation: it pays when the
+scatterers are no denser than the lattice (thesis scene: 0.96 rows per value with the
+``balanced`` sizes, a frame 50 -> 37 ms; 3.1 with ``fast``, where the superposition
+would take 4.8 ms instead of 2.4). The first frame for a grid builds the table
+(``balanced``: about 5 s and 726 MB).
+"""
+
+
+def point_table(scene: Scene, response):
+    """The response at the scene's scatterers of its region (built once, kept in memory).
+
+    Parameters
+    ----------
+    scene : Scene
+        Its grid decides the scatterers (positions are fixed per cell).
+    response : fem.condensed.ProbeResponse
+
+    Returns
+    -------
+    fem.condensed_points.PointTable
+        Remembered per response (while it lives) and grid.
+    """
+    return _table(scene, response, always=True)
+
+
+def frame_table(scene: Scene, response):
+    """The point table frames use, or None when they are cheaper on the lattice.
+
+    See :data:`POINT_TABLE_MAX_RATIO`; built on first use, like :func:`point_table`.
+    """
+    return _table(scene, response, always=False)
+
+
+def _table(scene: Scene, response, always: bool):
+    """The point table, or None when frames are cheaper on the lattice (unless ``always``)."""
+    tables = _TABLES.setdefault(response, {})
+    if scene.grid not in tables:
+        tables.clear()  # one grid at a time: a table is about 24 x points x top dofs bytes
+        points = region_scatterers_mm(scene.grid, response)
+        worth = 3 * len(points) <= POINT_TABLE_MAX_RATIO * response.region_values
+        tables[scene.grid] = [points, worth]
+    entry = tables[scene.grid]
+    if not (always or entry[1]):
+        return None
+    if isinstance(entry[0], np.ndarray):  # positions only so far
+        entry[0] = response.point_table(entry[0])
+    return entry[0]
+
+
 def zone_at(scene: Scene, centre_xz_mm):
     """The scene's acquisition zone moved so its position is ``centre_xz_mm`` on the top face."""
     x, z = centre_xz_mm
@@ -162,7 +244,8 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
     deformation = None
     if depth_mm > 0:
         if unit is None:
-            unit = response.unit_patch(centre_xz_mm, zone_width_mm=scene.zone.width_mm)
+            unit = response.unit_patch(centre_xz_mm, zone_width_mm=scene.zone.width_mm,
+                                       points=frame_table(scene, response))
         deformation = PatchDeformation(unit, float(depth_mm))
     timings["deformation"] = time.perf_counter() - start
     start = time.perf_counter()
@@ -249,5 +332,6 @@ def depth_frames(scene: Scene, depths_mm, *, position_mm=None, response=None, si
                                   sizes=sizes, cache_dir=cache_dir)
     unit = None
     if any(d > 0 for d in depths):
-        unit = response.unit_patch(centre, zone_width_mm=scene.zone.width_mm)
+        unit = response.unit_patch(centre, zone_width_mm=scene.zone.width_mm,
+                                   points=frame_table(scene, response))
     return [frame_at(scene, response, centre, d, unit=unit) for d in depths]

@@ -105,16 +105,24 @@ def test_footprint_axes_put_every_footprint_edge_on_a_node():
     np.testing.assert_allclose(np.diff(band), 1.0, rtol=1e-12)  # uniform, = h_min here
 
 
-@pytest.mark.parametrize("offset_mm, depth_mm", [(0.0, 1.0), (1.0, 1.5), (-2.0, 0.7)])
-def test_condensed_patch_equals_full_solve(response, offset_mm, depth_mm):
+@pytest.mark.parametrize("offset_mm, depth_mm, table", [
+    (0.0, 1.0, False), (1.0, 1.5, False), (-2.0, 0.7, False),
+    (0.0, 1.0, True), (-2.0, 0.7, True),
+])
+def test_condensed_patch_equals_full_solve(response, offset_mm, depth_mm, table):
     # reference: full FEM solve of the same patch on the same mesh (exact in the
-    # discrete model: agreement to round-off, asserted at 1e-8 relative)
+    # discrete model: agreement to round-off, asserted at 1e-8 relative); with the
+    # point table the zone's scatterers are served by H[rows, S] f, not the lattice
     scene = small_scene()
     centre = realtime.footprint_centres(scene, [offset_mm])[0]
-    condensed = response.deformation(centre, depth_mm, zone_width_mm=scene.zone.width_mm)
+    points_table = realtime.point_table(scene, response) if table else None
+    condensed = response.deformation(centre, depth_mm, zone_width_mm=scene.zone.width_mm,
+                                     points=points_table)
     reference = full_solve(scene, response, centre, depth_mm)
     points = scatterers.extract(scene.grid, realtime.zone_at(scene, centre)).positions_mm
     assert len(points) > 300
+    if table:  # every scatterer of the zone is a point of the table's range
+        assert condensed.unit.points.lookup(points)[0].all()
     u_ref = reference.displacement_at(points)
     u = condensed.displacement_at(points)
     rel = np.abs(u - u_ref).max() / np.abs(u_ref).max()
@@ -165,6 +173,10 @@ def test_two_dimensional_path_equals_full_solve():
     u_ref = reference.displacement_at(points)
     assert np.abs(condensed.displacement_at(points) - u_ref).max() < 1e-8 * np.abs(u_ref).max()
     assert condensed.reaction_force_n == pytest.approx(reference.reaction_force_n, rel=1e-8)
+    # the point table with this gathered (non-contiguous) patch, no mirror plane
+    at_points = response.deformation(centre, 1.0, points=realtime.point_table(scene, response))
+    assert at_points.unit.points.lookup(points)[0].all()
+    assert np.abs(at_points.displacement_at(points) - u_ref).max() < 1e-8 * np.abs(u_ref).max()
 
 
 def test_position_off_the_symmetry_plane_is_an_error(response):
@@ -196,6 +208,10 @@ def test_bonded_contact_equals_full_solve():
     u_ref = reference.displacement_at(points)
     assert np.abs(condensed.displacement_at(points) - u_ref).max() < 1e-8 * np.abs(u_ref).max()
     assert condensed.reaction_force_n == pytest.approx(reference.reaction_force_n, rel=1e-8)
+    # the point table with three components per top node
+    at_points = response.deformation(centre, 1.0, points=realtime.point_table(scene, response))
+    assert at_points.unit.points.lookup(points)[0].all()
+    assert np.abs(at_points.displacement_at(points) - u_ref).max() < 1e-8 * np.abs(u_ref).max()
 
 
 def test_centred_patch_is_mirror_symmetric(response):
@@ -380,3 +396,74 @@ def test_parse_path():
     for bad in ("1:0:0.5", "a,b", "1 2 3; 4 5"):
         with pytest.raises(ph.SceneError, match="--path"):
             realtime.parse_path(bad)
+
+
+def test_point_table_frames_equal_lattice_frames(response):
+    # the point table is the same linear map as the lattice superposition: frames from
+    # either have the same scatterers (identity) at the same place to round-off, and
+    # the same image (reference: the lattice path, the one compared with full solves)
+    scene = small_scene()
+    table = realtime.point_table(scene, response)
+    assert realtime.point_table(scene, response) is table  # built once per grid
+    for offset in (-2.0, 0.0, 1.0):
+        centre = realtime.footprint_centres(scene, [offset])[0]
+        at_points = response.unit_patch(centre, zone_width_mm=scene.zone.width_mm, points=table)
+        fast = realtime.frame_at(scene, response, centre, 1.5, unit=at_points)
+        lattice = response.unit_patch(centre, zone_width_mm=scene.zone.width_mm)
+        slow = realtime.frame_at(scene, response, centre, 1.5, unit=lattice)
+        a, b = fast.scatterers, slow.scatterers
+        ia = np.lexsort((a.sample_index, a.cell_index))
+        ib = np.lexsort((b.sample_index, b.cell_index))
+        np.testing.assert_array_equal(a.cell_index[ia], b.cell_index[ib])
+        np.testing.assert_array_equal(a.sample_index[ia], b.sample_index[ib])
+        np.testing.assert_allclose(a.positions_mm[ia], b.positions_mm[ib], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fast.image.bmode_db, slow.image.bmode_db, rtol=0, atol=1e-8)
+        assert fast.force_n == pytest.approx(slow.force_n, rel=1e-12)
+        # the bound comes from the points, not the nodes: within a few % of the nodal one
+        np.testing.assert_allclose(fast.deformation.max_abs_displacement_mm,
+                                   slow.deformation.max_abs_displacement_mm, rtol=0.1)
+
+
+def test_points_off_the_table_use_the_lattice(response):
+    # a point moved by one ulp is not in the table: it is evaluated from the boxes of
+    # the lattice around it, equal to the slab field's value to round-off
+    scene = small_scene()
+    table = realtime.point_table(scene, response)
+    centre = realtime.footprint_centres(scene, [1.0])[0]
+    fast = response.deformation(centre, 1.0, zone_width_mm=6.0, points=table)
+    slow = response.deformation(centre, 1.0, zone_width_mm=6.0)
+    rng = np.random.default_rng(5)
+    z_slab = slow.unit.field.axes_mm[2]  # points where the slab field is defined too
+    candidates = np.flatnonzero((table.points_mm[:, 2] > z_slab[0])
+                                & (table.points_mm[:, 2] < z_slab[-1]))
+    on = table.points_mm[rng.choice(candidates, 50, replace=False)]
+    off = np.nextafter(on, np.inf)
+    assert not fast.unit.points.lookup(off)[0].any()
+    for p in (on, off, [[8.0, 16.0, 9.0]], [[7.0, 12.0, 10.0]]):  # probe, mirrored side
+        u_ref = slow.displacement_at(p)
+        assert np.abs(fast.displacement_at(p) - u_ref).max() < 1e-12 * np.abs(u_ref).max() + 1e-15
+    with pytest.raises(ValueError, match="outside the precomputed region"):
+        fast.displacement_at([[1.0, 1.0, 8.0]])
+    # the whole region's lattice values on demand agree with the slab's where both exist
+    k0 = np.searchsorted(response.region_locator.axes_mm[2], slow.unit.field.axes_mm[2][0])
+    n = slow.unit.field.values.shape[2]
+    whole = fast.unit.field.values[:, :, 2 * k0 : 2 * k0 + n]
+    np.testing.assert_allclose(whole, slow.unit.field.values, rtol=0, atol=1e-14)
+
+
+def test_frames_pick_the_table_when_the_scatterers_are_sparse(response):
+    # rows of H per lattice value: 8 samples per cell here give 3.0 (> 1.25: lattice), 2
+    # give 0.75 (table); either way the frame is the lattice one to round-off
+    scene = small_scene()
+    sparse_scene = replace(scene, grid=replace(scene.grid, samples_per_cell=2))
+    centre = realtime.footprint_centres(scene, [1.0])[0]
+    assert realtime.frame_at(scene, response, centre, 1.0).deformation.unit.points is None
+    fast = realtime.frame_at(sparse_scene, response, centre, 1.0)
+    assert fast.deformation.unit.points is not None
+    lattice = response.unit_patch(centre, zone_width_mm=scene.zone.width_mm)
+    slow = realtime.frame_at(sparse_scene, response, centre, 1.0, unit=lattice)
+    assert len(fast.scatterers) == len(slow.scatterers) > 80  # 6 x 1 x 8 mm x 2 per cell: ~96
+    ia = np.lexsort((fast.scatterers.sample_index, fast.scatterers.cell_index))
+    ib = np.lexsort((slow.scatterers.sample_index, slow.scatterers.cell_index))
+    np.testing.assert_allclose(fast.scatterers.positions_mm[ia], slow.scatterers.positions_mm[ib],
+                               rtol=0, atol=1e-12)
