@@ -12,6 +12,7 @@ stages; :func:`run` does all of it for ``sonofem bench`` and writes the Pareto p
 
 from __future__ import annotations
 
+import json
 import os
 import threading
 import time
@@ -107,23 +108,24 @@ class Result:
 def configurations(quick: bool = False) -> list[Config]:
     """The study's grid: presets x elements x solvers (``cg-gamg`` not with TH).
 
-    ``quick``: the ``fast`` mesh only, P1 and P2 with MUMPS and P2 with CG-GAMG.
+    ``quick``: the ``fast`` mesh only, P1 and P2 with MUMPS and P2 with CG-GAMG. The
+    full grid adds ``accurate`` P2 at 0.75 x its sizes (between it and the reference).
     """
     if quick:
         return [Config("fast", "P1"), Config("fast", "P2"), Config("fast", "P2", CG_GAMG)]
     return [
-        Config(preset, element, solver)
-        for preset in ("fast", "balanced", "accurate")
-        for element in ("P1", "P2", "TH")
-        for solver in (MUMPS, CG_GAMG)
-        if not (element == "TH" and solver == CG_GAMG)
+        *(Config(preset, element, solver)
+          for preset in ("fast", "balanced", "accurate")
+          for element in ("P1", "P2", "TH")
+          for solver in (MUMPS, CG_GAMG)
+          if not (element == "TH" and solver == CG_GAMG)),
+        Config("accurate", "P2", resolution=0.75),
     ]
 
 
 def reference_config(quick: bool = False) -> Config:
-    """The converged reference: ``accurate`` P2 at 0.75 x its sizes (quick: ``fast`` x 0.5)."""
-    return Config("fast", "P2", resolution=0.5) if quick else Config(
-        "accurate", "P2", resolution=0.75)
+    """The converged reference: ``accurate`` P2 at half its sizes (quick: ``fast`` x 0.5)."""
+    return Config("fast" if quick else "accurate", "P2", resolution=0.5)
 
 
 class _PeakMemory:
@@ -159,6 +161,14 @@ class _PeakMemory:
     def increase_mb(self) -> float:
         """Peak RSS above the level at entry, MB."""
         return self.peak_mb - self.start_mb
+
+
+def _high_water_mb() -> float:
+    """Peak RSS of this process image (``VmHWM``, reset by exec, unlike ``ru_maxrss``), MB."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
 
 
 def timed_solve(scene: Scene, config: Config, depth_mm: float, repeats: int = 1):
@@ -271,11 +281,9 @@ def measure(scene: Scene, config: Config, reference: Reference, depth_mm: float,
     by earlier solves is reused), or with ``process_peak`` the process's max RSS
     right after the solves (what :func:`measure_isolated` uses in a fresh process).
     """
-    import resource
-
     deformation, wall, peak = timed_solve(scene, config, depth_mm, repeats)
     if process_peak:
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        peak = _high_water_mb()
     err_um = 1e3 * np.linalg.norm(
         deformation.displacement_at(reference.born_mm) - reference.displacement_mm, axis=1)
     frame = pipeline.simulate(scene, deformation=deformation)
@@ -302,11 +310,10 @@ print(json.dumps({k: v for k, v in r.__dict__.items() if k != "config"}))
 
 def measure_isolated(scene_pickle, config: Config, reference_npz, depth_mm: float,
                      repeats: int = 1) -> Result:
-    """:func:`measure` in a fresh Python process; ``peak_mb`` is its max RSS after the solve.
+    """:func:`measure` in a fresh Python process; ``peak_mb`` is its peak RSS after the solve.
 
     That includes the imports (about 200 MB of Python, dolfinx and PETSc).
     """
-    import json
     import subprocess
     import sys
 
@@ -491,11 +498,18 @@ def image_size_table(rows) -> str:
     return "\n".join(lines)
 
 
-def pareto_front(results) -> list[Result]:
-    """The configurations no other beats in both wall time and max error."""
-    return [r for r in results
-            if not any(o.wall_s <= r.wall_s and o.max_um <= r.max_um
-                       and (o.wall_s < r.wall_s or o.max_um < r.max_um) for o in results)]
+def pareto_front(results, rtol: float = 0.01) -> list[Result]:
+    """The configurations no other beats on wall time and max error.
+
+    Errors within ``rtol`` (relative) count as equal, so that a slower solver of
+    the same discrete system (CG-GAMG against MUMPS) is not kept for round-off.
+    """
+    def beats(o, r):
+        return o is not r and (
+            (o.wall_s < r.wall_s and o.max_um <= r.max_um * (1 + rtol))
+            or (o.wall_s <= r.wall_s and o.max_um < r.max_um * (1 - rtol)))
+
+    return [r for r in results if not any(beats(o, r) for o in results)]
 
 
 def pareto_plot(results, path) -> Path:
@@ -542,7 +556,9 @@ def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=
     scene : Scene
         Needs an ``Indentation``.
     outdir : str or Path
-        Created if needed; gets ``pareto.png``, ``bench.md`` and ``reference.npz``.
+        Created if needed; gets ``pareto.png``, ``bench.md``, ``results.json`` (one
+        object per configuration: :class:`Result` fields, ``config`` as a dict) and
+        ``reference.npz``.
     quick : bool
         The short grid of :func:`configurations` and :func:`reference_config`.
     repeats : int
@@ -578,4 +594,12 @@ def run(scene: Scene, outdir, *, quick: bool = False, repeats: int = 1, configs=
         image_size_table(sizes),
     ]) + "\n"
     (out / "bench.md").write_text(text)
+    (out / "results.json").write_text(json.dumps(
+        [{**r.__dict__, "config": r.config.__dict__} for r in results], indent=1))
     return text, results
+
+
+def load_results(path) -> list[Result]:
+    """The :class:`Result` rows of a ``results.json`` written by :func:`run`."""
+    rows = json.loads(Path(path).read_text())
+    return [Result(**{**row, "config": Config(**row["config"])}) for row in rows]
