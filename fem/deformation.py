@@ -16,6 +16,12 @@ from fem.lattice import TensorField, jacobian_coefficients, min_jacobian, sample
 from phantoms.errors import SceneError, SceneWarning
 
 MIN_JACOBIAN = 0.2
+RIM_LAYER_MM = 0.25
+"""Cells closer than this to the footprint's rim are left out of the linear-range guard:
+at the rim the strain is singular, so their det(I + grad u) falls without bound as the
+mesh is refined (0.19 at 2.5 mm on the thesis scene with h_min 0.0625 mm, 0.51 with
+0.25 mm), while outside the layer it is mesh independent (0.41-0.51) and still flags
+the real inversions (-0.7 to -1.1 at 4.5 mm on every mesh)."""
 """Below this ``min det(I + grad u)`` the linear model is out of range (a warning)."""
 
 
@@ -44,6 +50,9 @@ class UnitSolution:
     timings : dict of str to float
     writer : callable or None
         ``writer(path, scale)`` writes XDMF (collective under MPI).
+    guard_samples : (S,) ndarray of bool or None
+        Which gradient samples the linear-range guard looks at (None: all), see
+        :data:`RIM_LAYER_MM`.
     """
 
     field: TensorField
@@ -53,13 +62,17 @@ class UnitSolution:
     element: str
     timings: dict
     writer: object = None
+    guard_samples: np.ndarray | None = field(default=None, repr=False)
     _jacobian: np.ndarray | None = field(default=None, repr=False)
 
     def jacobian_coefficients(self) -> np.ndarray:
-        """(S, 3) coefficients of ``det(I + d grad u1)`` (computed once)."""
+        """(S', 3) coefficients of ``det(I + d grad u1)`` at the guarded samples (cached)."""
         if self._jacobian is None:
             start = time.perf_counter()
-            self._jacobian = jacobian_coefficients(self.field.gradient_samples())
+            coefficients = jacobian_coefficients(self.field.gradient_samples())
+            if self.guard_samples is not None:
+                coefficients = coefficients[self.guard_samples]
+            self._jacobian = coefficients
             self.timings["jacobian_s"] = time.perf_counter() - start
         return self._jacobian
 
@@ -68,7 +81,10 @@ class UnitSolution:
         c = self.jacobian_coefficients()
         f = float(depth_mm)
         k = int(np.argmin(1.0 + f * (c[:, 0] + f * (c[:, 1] + f * c[:, 2]))))
-        return sample_centroids_mm(self.field)[k]
+        centroids = sample_centroids_mm(self.field)
+        if self.guard_samples is not None:
+            centroids = centroids[self.guard_samples]
+        return centroids[k]
 
     def mirrored(self, points_mm):
         """Points folded into the meshed part, and the sign flips of each component.

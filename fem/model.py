@@ -22,8 +22,8 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem import compat
-from fem.deformation import Deformation, FemSolverError, UnitSolution
-from fem.lattice import TensorField
+from fem.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
+from fem.lattice import TensorField, sample_centroids_mm
 from fem.volume import Volume, check_materials
 from phantoms.errors import SceneError, SceneWarning
 
@@ -305,6 +305,8 @@ class FEM:
             element=self.element,
             timings={**self.volume.timings, **self.timings},
             writer=self.write_xdmf,
+            guard_samples=self.volume.probe.rim_distance_mm(sample_centroids_mm(field))
+            > RIM_LAYER_MM,
         )
 
     def _failure(self, what, exc=None):

@@ -62,14 +62,17 @@ class Preset:
     solver: str = "mumps"
 
 
+# Figures: thesis Table 4.1 scenes at 2.5 mm, quarter model, max scatterer-displacement
+# error in the zone against a 374k-dof P2 reference (docs/bench-tradeoff.md).
 fast = Preset("fast", "P2", MeshSizes(h_min_mm=0.5, h_max_mm=5.0, growth=1.8))
-"""Coarse P2: ~0.4 s and ~90 um on the thesis scene (quarter model)."""
+"""Coarse P2, the fastest locking-free choice: ~0.4 s, ~90 um."""
 
 balanced = Preset("balanced", "P2", MeshSizes(h_min_mm=0.25, h_max_mm=4.0, growth=1.7))
-"""Default: locking-free P2, ~1 s and ~20 um in the thesis zone (quarter model)."""
+"""Default: locking-free P2, ~1 s, 44 um (target 50 um)."""
 
-accurate = Preset("accurate", "P2", MeshSizes(h_min_mm=0.125, h_max_mm=3.0, growth=1.4))
-"""Fine P2: ~10 s, ~12 um (at the level of the reference's own convergence)."""
+accurate = Preset("accurate", "P2", MeshSizes(h_min_mm=0.0625, h_max_mm=3.0, growth=1.4))
+"""Fine P2: ~18 s, ~2.3 GB, 7.3 um (target 10 um; the error is largest at the footprint's
+rim, where the strain is singular and the error falls only about linearly with h_min)."""
 
 PRESETS = {p.name: p for p in (fast, balanced, accurate)}
 

@@ -121,6 +121,21 @@ class Probe:
                     "AcquisitionZone.Position",
                 )
 
+    def rim_distance_mm(self, points_mm) -> np.ndarray:
+        """(N,) distance (mm) of (N, 3) points from the footprint's rim on the top face.
+
+        The rim is where the contact stress and the strain are singular (a flat
+        punch's edge): quantities taken there depend on the mesh, not the physics.
+        """
+        p = np.asarray(points_mm, float).reshape(-1, 3)
+        axes = [self.lateral_axis, self.elevation_axis]
+        offset = np.abs(p[:, axes] - np.asarray(self.centre_mm, float)[axes])
+        half = self.half_extents_mm()[axes]
+        inside = np.all(offset <= half, axis=1)
+        horizontal = np.where(inside, np.min(half - offset, axis=1),
+                              np.linalg.norm(np.maximum(offset - half, 0.0), axis=1))
+        return np.hypot(horizontal, self.centre_mm[1] - p[:, 1])
+
     def on_footprint(self, x_mm, tol_mm: float = 1e-7) -> np.ndarray:
         """(N,) bool for (3, N) points: on the top face and inside the footprint."""
         lo, hi = self.bounds_mm()
