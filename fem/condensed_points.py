@@ -23,7 +23,7 @@ import time
 import numpy as np
 from scipy import sparse
 
-from fem.lattice import EDGES, TensorField
+from fem.lattice import TensorField
 
 _ROWS = 6144
 """Rows of ``E`` per block when building ``H`` (keeps the transposes in cache)."""
@@ -63,23 +63,7 @@ def interpolation(field: TensorField, points_mm):
         Whether the point lies in the mesh (the others' rows are meaningless).
     """
     p = np.asarray(points_mm, float).reshape(-1, 3)
-    boxes, t, inside = field.locate(p)
-    if field._reflect is not None:  # the same steps as TensorField._evaluate_chunk
-        t = np.where(field._reflections(boxes), 1.0 - t, t)
-    t0, t1, t2 = (np.ascontiguousarray(t[:, i]) for i in range(3))
-    first, last = field._kuhn_path(t0, t1, t2)
-    t_max = np.maximum(np.maximum(t0, t1), t2)
-    t_min = np.minimum(np.minimum(t0, t1), t2)
-    t_mid = t0 + t1 + t2 - t_max - t_min
-    lam = (1.0 - t_max, t_max - t_mid, t_mid - t_min, t_min)
-    if field.degree == 1:
-        weights = np.stack(lam, 1)
-    else:
-        weights = np.empty((len(p), 10))
-        for k in range(4):
-            weights[:, k] = lam[k] * (2.0 * lam[k] - 1.0)
-        for e, (k, m) in enumerate(EDGES):
-            weights[:, 4 + e] = 4.0 * lam[k] * lam[m]
+    boxes, first, last, weights, inside = field.shape_weights(p)
     nodes = np.stack(field._tet_nodes(boxes, first, last), 1)
     return nodes, weights, inside
 

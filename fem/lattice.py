@@ -254,8 +254,26 @@ class TensorField:
             self._table = np.ascontiguousarray(table.transpose(0, 2, 1))  # (6 B, 3, k)
         return self._table
 
-    def _evaluate_chunk(self, p):
-        boxes, t, inside = self.locate(p)
+    def shape_weights(self, points_mm):
+        """Which tetrahedron holds each point, and its shape-function values there.
+
+        Parameters
+        ----------
+        points_mm : (N, 3) ndarray
+            World mm.
+
+        Returns
+        -------
+        boxes : (N, 3) ndarray of int
+            Tensor box of each point.
+        first, last : (N,) ndarray of int
+            The Kuhn path (which of the box's 6 tetrahedra).
+        weights : (N, k) ndarray of float
+            P1 (k = 4) or P2 (k = 10) shape functions at the point.
+        inside : (N,) ndarray of bool
+            Whether the point lies in the mesh.
+        """
+        boxes, t, inside = self.locate(points_mm)
         if self._reflect is not None:  # local frame of a mirrored split
             t = np.where(self._reflections(boxes), 1.0 - t, t)
         t0, t1, t2 = (np.ascontiguousarray(t[:, i]) for i in range(3))
@@ -267,11 +285,15 @@ class TensorField:
         if self.degree == 1:
             weights = np.stack(lam, 1)
         else:
-            weights = np.empty((len(p), 10))
+            weights = np.empty((len(points_mm), 10))
             for k in range(4):
                 weights[:, k] = lam[k] * (2.0 * lam[k] - 1.0)
             for e, (k, m) in enumerate(EDGES):
                 weights[:, 4 + e] = 4.0 * lam[k] * lam[m]
+        return boxes, first, last, weights, inside
+
+    def _evaluate_chunk(self, p):
+        boxes, first, last, weights, inside = self.shape_weights(p)
         n = self.cells_per_axis
         box = (boxes[:, 0] * n[1] + boxes[:, 1]) * n[2] + boxes[:, 2]
         rows = 6 * box + _PERM_ID[first, last]
