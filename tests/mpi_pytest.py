@@ -14,7 +14,7 @@ if __name__ == "__main__":
     comm = MPI.COMM_WORLD
     if comm.rank != 0:
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the process
-    code = pytest.main(["-q", "-p", "no:cacheprovider", "-m", "mpi", *sys.argv[1:]])
+    code = pytest.main(["-q", "--color=no", "-p", "no:cacheprovider", "-m", "mpi", *sys.argv[1:]])
     codes = comm.allgather(int(code))
     if comm.rank == 0:
         print(f"mpi ranks {comm.size}: pytest exit codes {codes}", file=sys.__stdout__)
