@@ -75,7 +75,8 @@ class Probe:
             zone.height_mm,
         )
         probe = cls(tuple(float(v) for v in zone.position_mm), float(width), float(elevation), axis)
-        probe.check(grid)
+        size_field = "FEM.Footprint" if footprint_mm is not None else "AcquisitionZone.Dimension"
+        probe.check(grid, size_field=size_field)
         return probe
 
     @property
@@ -96,8 +97,12 @@ class Probe:
         h = self.half_extents_mm()
         return np.array([c - h, c + h])
 
-    def check(self, grid: Grid) -> None:
-        """Raise :class:`phantoms.SceneError` unless the footprint lies on the top face."""
+    def check(self, grid: Grid, size_field: str = "FEM.Footprint") -> None:
+        """Raise :class:`phantoms.SceneError` unless the footprint lies on the top face.
+
+        ``size_field`` names the setting the footprint's size came from, for a
+        footprint wider than the face.
+        """
         if not (self.width_mm > 0 and self.elevation_mm > 0):
             raise SceneError(
                 f"footprint {self.width_mm} x {self.elevation_mm} mm must have positive sizes",
@@ -115,10 +120,12 @@ class Probe:
         lo, hi = self.bounds_mm()
         for i, name in ((0, "x"), (2, "z")):
             if lo[i] < -_TOL_MM or hi[i] > dim[i] + _TOL_MM:
+                too_wide = hi[i] - lo[i] > dim[i] + _TOL_MM
                 raise SceneError(
                     f"the probe footprint spans {name} = [{lo[i]:g}, {hi[i]:g}] mm, off the top "
-                    f"face [0, {dim[i]:g}] mm; move the probe or shrink the footprint",
-                    "AcquisitionZone.Position",
+                    f"face [0, {dim[i]:g}] mm; "
+                    + ("shrink the footprint" if too_wide else "move the probe"),
+                    size_field if too_wide else "AcquisitionZone.Position",
                 )
 
     def rim_distance_mm(self, points_mm) -> np.ndarray:

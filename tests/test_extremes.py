@@ -196,9 +196,11 @@ def test_probe_touching_the_edge_of_the_top_face_runs(tmp_path):
     (lambda d: d["AcquisitionZone"]["Rotation"].update(Angle=-80),  # tilted by 10 degrees
      r"AcquisitionZone.Angle: the probe must push along world -y .*0.173648, -0.984808"),
     (lambda d: d["AcquisitionZone"]["Dimension"].update(Width=30),  # zone wider than the face
-     r"footprint spans z = \[-2.5, 27.5\] mm, off the top face \[0, 25\]"),
+     r"AcquisitionZone.Dimension: the probe footprint spans z = \[-2.5, 27.5\] mm, off the "
+     r"top face \[0, 25\] mm; shrink"),
     (lambda d: d["FEM"].update(Footprint={"Width": 30, "Height": 1}),  # footprint > face
-     r"footprint spans z = \[-2.5, 27.5\] mm, off the top face \[0, 25\]"),
+     r"FEM.Footprint: the probe footprint spans z = \[-2.5, 27.5\] mm, off the top face "
+     r"\[0, 25\] mm; shrink"),
 ], ids=["off-edge", "tilted-10deg", "zone-wider-than-face", "footprint-wider-than-face"])
 def test_probe_off_the_face_is_a_clear_scene_error(tmp_path, capsys, edit, message):
     # defined behaviour: exit status 2 (cli.EXIT_USAGE) with one line naming the field
