@@ -24,7 +24,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem import compat
-from fem.lattice import TensorField, kuhn_tetrahedra
+from fem.lattice import TensorField, kuhn_tetrahedra, lattice_positions
 from fem.model import ELEMENT_DEGREE, displacement_form
 from fem.presets import MeshSizes
 from fem.probe import Probe
@@ -152,12 +152,7 @@ def lattice_dofs(space, axes_mm, degree: int) -> np.ndarray:
     lattice_axes = TensorField.lattice_axes(axes_mm, degree)
     shape = tuple(len(a) for a in lattice_axes)
     coords = space.tabulate_dof_coordinates()
-    flat = np.zeros(len(coords), dtype=np.int64)
-    for i, a in enumerate(lattice_axes):
-        k = np.clip(np.searchsorted(a, coords[:, i] - 1e-7), 0, len(a) - 1)
-        if not np.allclose(a[k], coords[:, i], atol=1e-6):
-            raise RuntimeError("dof coordinates do not match the tensor lattice")
-        flat = flat * shape[i] + k
+    flat = lattice_positions(lattice_axes, coords)
     nodes = np.full(int(np.prod(shape)), -1, dtype=np.int64)
     nodes[flat] = np.arange(len(coords))
     if (nodes < 0).any():

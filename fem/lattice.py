@@ -91,6 +91,31 @@ def kuhn_tetrahedra(cells_per_axis, reflect=None) -> np.ndarray:
     return np.stack(tets, 1).reshape(-1, 4)
 
 
+def lattice_positions(lattice_axes, coords_mm) -> np.ndarray:
+    """(N,) flat index into the value lattice of each dof coordinate.
+
+    Parameters
+    ----------
+    lattice_axes : tuple of 3 ndarray
+        Coordinates of the value lattice along x, y, z (:meth:`TensorField.lattice_axes`).
+    coords_mm : (N, 3) ndarray
+        Dof coordinates, mm.
+
+    Raises
+    ------
+    RuntimeError
+        When a coordinate is not a lattice point (the mesh is not the tensor mesh).
+    """
+    shape = tuple(len(a) for a in lattice_axes)
+    flat = np.zeros(len(coords_mm), dtype=np.int64)
+    for i, a in enumerate(lattice_axes):
+        k = np.clip(np.searchsorted(a, coords_mm[:, i] - 1e-7), 0, len(a) - 1)
+        if not np.allclose(a[k], coords_mm[:, i], atol=1e-6):
+            raise RuntimeError("dof coordinates do not match the tensor lattice")
+        flat = flat * shape[i] + k
+    return flat
+
+
 class TensorField:
     """A P1 or P2 vector field given by nodal values on a Kuhn-split tensor mesh.
 

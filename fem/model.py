@@ -23,7 +23,7 @@ from petsc4py import PETSc
 
 from fem import compat
 from fem.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
-from fem.lattice import TensorField, sample_centroids_mm
+from fem.lattice import TensorField, lattice_positions, sample_centroids_mm
 from fem.volume import Volume, check_materials
 from phantoms.errors import SceneError, SceneWarning
 
@@ -371,12 +371,7 @@ class FEM:
         lattice_axes = TensorField.lattice_axes(axes, degree)
         shape = tuple(len(a) for a in lattice_axes)
         coords, values = self._displacement_dofs(w)
-        flat = np.zeros(len(coords), dtype=np.int64)
-        for i, a in enumerate(lattice_axes):
-            k = np.clip(np.searchsorted(a, coords[:, i] - 1e-7), 0, len(a) - 1)
-            if not np.allclose(a[k], coords[:, i], atol=1e-6):
-                raise RuntimeError("dof coordinates do not match the tensor lattice")
-            flat = flat * shape[i] + k
+        flat = lattice_positions(lattice_axes, coords)
         parts = self.comm.allgather((flat, values))
         lattice = np.full((int(np.prod(shape)), 3), np.nan)
         for idx, val in parts:

@@ -46,7 +46,7 @@ import pyvista as pv  # noqa: E402
 import fem  # noqa: E402
 import phantoms  # noqa: E402
 import scatterers  # noqa: E402
-from sonofem import analysis, notebook, pipeline  # noqa: E402
+from sonofem import analysis, frame_io, notebook, pipeline  # noqa: E402
 
 pv.OFF_SCREEN = True
 ROOT = notebook.REPO_ROOT
@@ -112,22 +112,7 @@ for name, frames in deformed.items():
         assert abs(np.nanmedian(ratio) - 1) < 0.05  # nearly incompressible (nu 0.49)
 
 # %%
-fig, axes = plt.subplots(3, 3, figsize=(8.4, 10.5))
-for r, (label, frames) in enumerate(rows.items()):
-    for c, fr in enumerate(frames):
-        img = fr.image
-        ax = axes[r, c]
-        extent = [img.lateral_mm[0], img.lateral_mm[-1], img.depth_mm[-1], img.depth_mm[0]]
-        ax.imshow(img.bmode_db, cmap="gray", vmin=-img.settings.dynamic_range_db, vmax=0,
-                  extent=extent)
-        force = "" if fr.force_n is None else f", {fr.force_n:.2f} N"
-        ax.set_title(f"{label}\n{fr.depth_mm:.1f} mm{force}", fontsize=8)
-        ax.set_xlabel("lateral (mm)", fontsize=7)
-        ax.set_ylabel("depth (mm)", fontsize=7)
-        ax.tick_params(labelsize=6)
-fig.tight_layout()
-fig.savefig(OUT / "fig4_3_bmode.png", dpi=100)
-plt.close(fig)
+frame_io.write_frame_grid(rows, OUT / "fig4_3_bmode.png")
 
 # %% [markdown]
 # ## Forces (Figure 4.4 caption)

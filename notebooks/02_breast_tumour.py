@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 
 import fem  # noqa: E402
 import phantoms  # noqa: E402
-from sonofem import analysis, notebook, pipeline  # noqa: E402
+from sonofem import analysis, frame_io, notebook, pipeline  # noqa: E402
 
 ROOT = notebook.REPO_ROOT
 OUT = notebook.output_dir()
@@ -72,22 +72,7 @@ print(f"frames done in {time.perf_counter() - START:.1f} s; forces "
       + ", ".join(f"{f.depth_mm} mm: {f.force_n:.3f} N" for f in deformed[1:]))
 
 # %%
-fig, axes = plt.subplots(2, 3, figsize=(8.4, 7.2))
-for r, (label, frames) in enumerate(rows.items()):
-    for c, fr in enumerate(frames):
-        img = fr.image
-        extent = [img.lateral_mm[0], img.lateral_mm[-1], img.depth_mm[-1], img.depth_mm[0]]
-        ax = axes[r, c]
-        ax.imshow(img.bmode_db, cmap="gray", vmin=-img.settings.dynamic_range_db, vmax=0,
-                  extent=extent)
-        force = "" if fr.force_n is None else f", {fr.force_n:.2f} N"
-        ax.set_title(f"{label}\n{fr.depth_mm:.1f} mm{force}", fontsize=8)
-        ax.set_xlabel("lateral (mm)", fontsize=7)
-        ax.set_ylabel("depth (mm)", fontsize=7)
-        ax.tick_params(labelsize=6)
-fig.tight_layout()
-fig.savefig(OUT / "fig4_11_bmode.png", dpi=100)
-plt.close(fig)
+frame_io.write_frame_grid(rows, OUT / "fig4_11_bmode.png")
 
 # %% [markdown]
 # ## The skin and fat layers

@@ -78,20 +78,36 @@ def write_frame_png(frame, path, title: str | None = None) -> Path:
 
 
 def write_montage(frames, path, columns: int | None = None) -> Path:
-    """Write a grid of B-mode images (one per frame) as one PNG."""
+    """Write the B-mode images of a sweep as one PNG, ``columns`` (default <= 5) per row."""
+    cols = columns or min(len(frames), 5)
+    return write_frame_grid([("", frames[i : i + cols]) for i in range(0, len(frames), cols)],
+                            path)
+
+
+def write_frame_grid(rows: dict, path) -> Path:
+    """Write labelled rows of B-mode images (mm axes, depth and force in each title).
+
+    Parameters
+    ----------
+    rows : dict of str to list of Frame, or list of (str, list of Frame)
+        Row label (may be empty) -> frames of that row, left to right.
+    path : path-like
+        PNG file (written atomically).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = len(frames)
-    cols = columns or min(n, 5)
-    rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 3.2 * rows), squeeze=False)
+    rows = list(rows.items() if isinstance(rows, dict) else rows)
+    cols = max(len(frames) for _, frames in rows)
+    fig, axes = plt.subplots(len(rows), cols, figsize=(2.8 * cols, 3.5 * len(rows)),
+                             squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, fr in zip(axes.ravel(), frames, strict=False):
-        _show(ax, fr)
+    for row_axes, (label, frames) in zip(axes, rows, strict=True):
+        for ax, fr in zip(row_axes, frames, strict=False):
+            _show(ax, fr, label)
     fig.tight_layout()
     with atomic_path(Path(path)) as tmp:
         fig.savefig(tmp, dpi=100, format="png")
@@ -99,12 +115,13 @@ def write_montage(frames, path, columns: int | None = None) -> Path:
     return Path(path)
 
 
-def _show(ax, frame):
+def _show(ax, frame, label: str = ""):
     img = frame.image
     dr = frame.scene.imaging.dynamic_range_db
     extent = [img.lateral_mm[0], img.lateral_mm[-1], img.depth_mm[-1], img.depth_mm[0]]
     ax.imshow(img.bmode_db, cmap="gray", vmin=-dr, vmax=0, extent=extent, aspect="equal")
-    ax.set_title(f"{frame.depth_mm:.1f} mm", fontsize=9)
+    force = "" if frame.force_n is None else f", {frame.force_n:.2f} N"
+    ax.set_title((f"{label}\n" if label else "") + f"{frame.depth_mm:.1f} mm{force}", fontsize=8)
     ax.axis("on")
     ax.set_xlabel("lateral (mm)", fontsize=7)
     ax.set_ylabel("depth (mm)", fontsize=7)
