@@ -24,6 +24,51 @@ def needs_contact_model(scene: Scene) -> bool:
     return push_pose(scene.zone, MAX_TILT_DEG).tilt_deg > 0
 
 
+def face_travel_mm(scene: Scene, deformation) -> np.ndarray | None:
+    """(3,) travel of a tilted probe face from ``Position`` at the deformation's depth, mm.
+
+    The zone is attached to the probe face (issue 16): under deformation it moves with
+    the face, whose centre :mod:`fem.linear.contact` puts at ``Position + (d + t0) n``
+    (``d`` the depth, counted from first touch; ``n`` the zone's depth direction; ``t0 <= 0``
+    where the face first touches the undeformed top face, :func:`touch_offset_mm`, with the
+    edge radius for ``FEM.Patch "contact"`` and 0 for the prescribed face's plane). For a
+    level face ``t0 = 0`` and the displacement at ``Position`` is the face's travel: the
+    thesis's rule (:func:`scatterers.probe_offset`) applies and this returns None, except
+    for a contact solution (``contact_model``, :class:`fem.linear.contact.ContactDeformation`):
+    its displacement evaluated at ``Position`` is the face's travel only to the mesh's
+    interpolation (7 um off at 0.3 mm on a Resolution 2 test block, 0.7 um at Resolution 1),
+    so it gets ``d`` along world -y exactly.
+
+    Parameters
+    ----------
+    scene : phantoms.Scene
+        The scene that was solved (pose, ``FEM.Footprint``, ``FEM.EdgeRadius``).
+    deformation : fem.Deformation
+        Its ``depth_mm`` and, when it has one, ``contact_model`` (else ``FEM.Patch``).
+
+    Returns
+    -------
+    (3,) ndarray of float or None
+        World mm; None for a level (or only turned) face that is not a contact solution.
+    """
+    from fem import presets
+    from fem.linear.contact import touch_offset_mm
+    from fem.mesh.probe import Probe
+    from fem.mesh.probe_face import edge_radius_mm
+    from phantoms.pose import MAX_TILT_DEG
+
+    footprint = presets.resolve(scene.fem).footprint_mm  # as fem.linear.contact.build
+    probe = Probe.from_zone(scene.zone, scene.grid, footprint, max_tilt_deg=MAX_TILT_DEG)
+    if probe.frame is None:  # level: t0 = 0
+        if not hasattr(deformation, "contact_model"):
+            return None
+        return float(deformation.depth_mm) * np.array([0.0, -1.0, 0.0])
+    patch = getattr(deformation, "contact_model", scene.fem.patch)
+    radius = edge_radius_mm(scene) if patch == "contact" else 0.0
+    t0 = touch_offset_mm(probe.frame, probe.width_mm / 2, probe.elevation_mm / 2, radius)
+    return (float(deformation.depth_mm) + t0) * np.asarray(probe.frame, float)[:, 2]
+
+
 def solve(scene: Scene, *, depth_mm=None, force_n=None, comm=MPI.COMM_WORLD, model=None,
           progress=None) -> Deformation:
     """Deform a scene's block by its probe.

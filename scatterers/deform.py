@@ -7,7 +7,9 @@ e.g. the FEM solution's evaluator):
    every reference position that can land in the deformed zone is extracted;
 3. the augmented zone's scatterers (reference configuration, amplitudes from the
    reference positions) are moved to ``p + u(p)``;
-4. the zone moves with the probe, ``p_def = p_ref + |u(p_ref)| (.) d``;
+4. the zone moves with the probe, ``p_def = p_ref + |u(p_ref)| (.) d`` (a level face,
+   where ``u(p_ref)`` is the face's travel; for a tilted face the caller passes the
+   face's travel along its axis instead, ``probe_offset_mm``);
 5. the displaced scatterers are kept when they lie in the deformed zone and in
    the block.
 """
@@ -147,6 +149,7 @@ def deformed_frame(
     *,
     probe_shift: str = "thesis",
     nan_policy: str = "drop",
+    probe_offset_mm=None,
 ) -> tuple[Scatterers, AcquisitionZone]:
     """The scatterers the probe sees in the deformed configuration (steps 2-5).
 
@@ -168,6 +171,12 @@ def deformed_frame(
     nan_policy : {"drop", "raise"}
         Scatterers whose displacement is NaN (e.g. outside the mesh) are dropped,
         or make it raise. A NaN at the probe position always raises.
+    probe_offset_mm : (3,) array_like, optional
+        The probe face's travel from the reference zone, world mm, when the caller
+        knows it (a tilted face: its travel along its own axis,
+        ``fem.api.face_travel_mm``); it replaces the ``probe_shift`` rule, which
+        assumes the displacement at ``Position`` is the probe's (true for a level
+        face, not for a tilted one that touches with one end).
 
     Returns
     -------
@@ -175,7 +184,8 @@ def deformed_frame(
         Deformed positions (world mm) inside the deformed zone and the block;
         amplitudes and identities of the reference scatterers.
     zone_def : AcquisitionZone
-        The zone moved with the probe (``zone.moved(probe_offset(...))``).
+        The zone moved with the probe (``zone.moved(probe_offset(...))``, or by
+        ``probe_offset_mm``).
     """
     if nan_policy not in NAN_POLICIES:
         raise ValueError(f"nan_policy must be one of {NAN_POLICIES}, got {nan_policy!r}")
@@ -187,7 +197,14 @@ def deformed_frame(
             f"displacement_at is not finite at the probe position {probe[0].tolist()} mm; "
             "the zone's AcquisitionZone.Position must lie on the mesh"
         )
-    zone_def = zone.moved(probe_offset(u_probe, zone.depth_direction, probe_shift))
+    if probe_offset_mm is None:
+        offset = probe_offset(u_probe, zone.depth_direction, probe_shift)
+    else:
+        offset = np.asarray(probe_offset_mm, dtype=float).reshape(-1)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise ValueError(f"probe_offset_mm must be 3 finite numbers (x, y, z) in mm, "
+                             f"got {probe_offset_mm!r}")
+    zone_def = zone.moved(offset)
     block = np.asarray(grid.dimension_mm, float)
     for _attempt in range(4):
         parts, met = _displaced_chunks(

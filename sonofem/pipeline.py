@@ -131,6 +131,7 @@ def simulate(
             deformation.displacement_at,
             deformation.max_abs_displacement_mm,
             weight=weight,
+            probe_offset_mm=_face_travel_mm(scene, deformation),
         )
     else:
         if depth != 0:
@@ -159,6 +160,28 @@ def simulate(
         deformation=deformation if moved else None,
         timings_s=timings,
     )
+
+
+def _face_travel_mm(scene: Scene, deformation):
+    """Where a tilted face took the zone (:func:`fem.api.face_travel_mm`), mm; None if level.
+
+    A level (or only turned) prescribed face keeps the thesis's rule, the zone moved by
+    the displacement at ``Position`` along the depth axis (that displacement is the face's
+    travel there), without importing fem; a tilted face and a contact solution move it
+    along the face's axis by the face's travel.
+    """
+    from phantoms.errors import SceneError
+    from phantoms.pose import push_pose
+
+    try:
+        tilted = push_pose(scene.zone, 90.0).tilt_deg > 0
+    except SceneError:  # a pose fem does not press (e.g. lateral along y): the thesis's rule
+        return None
+    if not tilted and getattr(deformation, "contact_model", None) is None:
+        return None
+    from fem.api import face_travel_mm
+
+    return face_travel_mm(scene, deformation)
 
 
 def _wants_force(scene: Scene, force_n) -> bool:
