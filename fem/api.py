@@ -24,7 +24,7 @@ def needs_contact_model(scene: Scene) -> bool:
     return push_pose(scene.zone, MAX_TILT_DEG).tilt_deg > 0
 
 
-def face_travel_mm(scene: Scene, deformation) -> np.ndarray | None:
+def face_travel_mm(scene: Scene, deformation=None) -> np.ndarray | None:
     """(3,) travel of a tilted probe face from ``Position`` at the deformation's depth, mm.
 
     The zone is attached to the probe face (issue 16): under deformation it moves with
@@ -43,8 +43,9 @@ def face_travel_mm(scene: Scene, deformation) -> np.ndarray | None:
     ----------
     scene : phantoms.Scene
         The scene that was solved (pose, ``FEM.Footprint``, ``FEM.EdgeRadius``).
-    deformation : fem.Deformation
-        Its ``depth_mm`` and, when it has one, ``contact_model`` (else ``FEM.Patch``).
+    deformation : fem.Deformation or None
+        Its ``depth_mm`` and, when it has one, ``contact_model`` (else ``FEM.Patch``);
+        None: depth 0, the face resting where it first touches (a sweep's reference frame).
 
     Returns
     -------
@@ -66,7 +67,8 @@ def face_travel_mm(scene: Scene, deformation) -> np.ndarray | None:
     patch = getattr(deformation, "contact_model", scene.fem.patch)
     radius = edge_radius_mm(scene) if patch == "contact" else 0.0
     t0 = touch_offset_mm(probe.frame, probe.width_mm / 2, probe.elevation_mm / 2, radius)
-    return (float(deformation.depth_mm) + t0) * np.asarray(probe.frame, float)[:, 2]
+    depth = 0.0 if deformation is None else float(deformation.depth_mm)
+    return (depth + t0) * np.asarray(probe.frame, float)[:, 2]
 
 
 def solve(scene: Scene, *, depth_mm=None, force_n=None, comm=MPI.COMM_WORLD, model=None,

@@ -170,18 +170,37 @@ def _face_travel_mm(scene: Scene, deformation):
     travel there), without importing fem; a tilted face and a contact solution move it
     along the face's axis by the face's travel.
     """
-    from phantoms.errors import SceneError
-    from phantoms.pose import push_pose
-
-    try:
-        tilted = push_pose(scene.zone, 90.0).tilt_deg > 0
-    except SceneError:  # a pose fem does not press (e.g. lateral along y): the thesis's rule
-        return None
-    if not tilted and getattr(deformation, "contact_model", None) is None:
+    if not _tilted(scene) and getattr(deformation, "contact_model", None) is None:
         return None
     from fem.api import face_travel_mm
 
     return face_travel_mm(scene, deformation)
+
+
+def _tilted(scene: Scene) -> bool:
+    """Whether the probe face is tilted (rocked or fanned) off level."""
+    from phantoms.errors import SceneError
+    from phantoms.pose import push_pose
+
+    try:
+        return push_pose(scene.zone, 90.0).tilt_deg > 0
+    except SceneError:  # a pose fem does not press (e.g. lateral along y): not pressed tilted
+        return False
+
+
+def _resting_frame(scene: Scene) -> Frame:
+    """The depth-0 frame of a deformation sweep: the probe rests on the undeformed surface.
+
+    A level face rests at ``Position``; a tilted one where it first touches, the zone at
+    ``Position + t0 n`` (:func:`fem.api.face_travel_mm` at depth 0), so that every frame of
+    the sweep has the zone where the face is.
+    """
+    if not _tilted(scene):
+        return simulate(scene, deform=False, depth_mm=0.0)
+    from fem.api import face_travel_mm
+
+    rested = dataclasses.replace(scene, zone=scene.zone.moved(face_travel_mm(scene)))
+    return dataclasses.replace(simulate(rested, deform=False, depth_mm=0.0), scene=scene)
 
 
 def _wants_force(scene: Scene, force_n) -> bool:
@@ -232,7 +251,7 @@ def sweep_forces(scene: Scene, forces_n, *, comm=None, progress=None) -> list[Fr
     for i, f in enumerate(forces):
         progress(f"frame {i + 1}/{len(forces)}: force {f:g} N")
         if f == 0:
-            frames.append(simulate(scene, deform=False, depth_mm=0.0))
+            frames.append(_resting_frame(scene))
         else:  # (re)checks its linear range
             frames.append(simulate(scene, deformation=solved[f].scaled(1.0)))
     return frames
@@ -286,7 +305,7 @@ def sweep(scene: Scene, depths_mm, *, deform: bool = True, comm=None,
         d = depths[i]
         progress(f"frame {i + 1}/{len(depths)}: depth {d:g} mm")
         if d == 0:  # depth 0: the probe rests on the surface
-            return simulate(scene, deform=False, depth_mm=0.0)
+            return _resting_frame(scene)
         return simulate(scene, deformation=solved[d].scaled(1.0))  # (re)checks its range
 
     # under MPI the frames are shared among the ranks and gathered; a frame from another

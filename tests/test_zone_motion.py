@@ -85,14 +85,15 @@ def test_rocked_frame_zone_sits_at_the_face(patch, radius):
 
 def test_rocked_sweep_frames_follow_the_face():
     # a sweep (one mesh, one solve per depth): each frame's zone at the face (analytic, as
-    # above, prescribed plane R = 0) to 1e-9 mm; depth 0 is the scene's zone (the reference
-    # frame, as without deformation)
+    # above, prescribed plane R = 0) to 1e-9 mm, depth 0 included (the face resting where it
+    # first touches the undeformed surface, t0 = -0.80 mm; the tissue undeformed)
     s = scene(ROCK_15)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         frames = pipeline.sweep(s, [0.0, 0.5, 1.5], comm=COMM)
-    np.testing.assert_array_equal(frames[0].zone.position_mm, s.zone.position_mm)
-    for f in frames[1:]:
+    assert frames[0].deformation is None and frames[0].force_n == 0.0
+    assert frames[0].scene is s
+    for f in frames:
         np.testing.assert_allclose(f.zone.position_mm, rocked_face_centre(s, f.depth_mm, 0.0),
                                    rtol=0, atol=1e-9)
         assert zone_contains(f.zone, f.scatterers.positions_mm).all()
