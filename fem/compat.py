@@ -236,3 +236,16 @@ def dg0_cell_dofs(space, cells) -> np.ndarray:
     dm = space.dofmap.list
     table = np.asarray(dm.array) if hasattr(dm, "array") else np.asarray(dm).reshape(-1)
     return table[np.asarray(cells)]
+
+
+@functools.cache
+def has_cholmod() -> bool:
+    """True when PETSc can factorise with SuiteSparse's CHOLMOD.
+
+    PETSc 3.18 (Debian 12) registers the package as ``suitesparse``, 3.22 (Debian 13) as
+    ``cholmod``; both Debian builds have it. A build without it answers False.
+    """
+    from petsc4py import PETSc
+
+    return any(PETSc.Sys.hasExternalPackage(name)
+               for name in ("cholmod", "suitesparse", "SuiteSparse"))

@@ -240,8 +240,11 @@ def test_mumps_workspace_option_reaches_the_factor_and_grows_after_out_of_memory
     from the step's start with twice the workspace and gives the same result."""
     from fem.solvers import newton
 
+    # MUMPS factorises under MPI and after CHOLMOD fails (serial runs use CHOLMOD)
+    monkeypatch.setattr(newton, "FACTOR_SOLVER", "mumps")
     model = _small_model()
     reference = model.solve_path([0.4])[0].reaction_force_n
+    assert model.newton.factor_solver == "mumps"
     assert model.newton.workspace_percent() == newton.WORKSPACE_PERCENT == 80
     assert model.newton.workspace_grown == 0
     model.release()
@@ -266,6 +269,68 @@ def test_mumps_workspace_option_reaches_the_factor_and_grows_after_out_of_memory
     assert model.report.cuts == 0  # the step was not cut: the same step, more memory
     assert abs(force / reference - 1) < 1e-10
     model.release()
+
+
+def test_cholmod_factor_gives_the_mumps_solution(monkeypatch):
+    """Serial runs factorise the tangent with CHOLMOD (fem.solvers.newton.FACTOR_SOLVER,
+    faster than MUMPS: docs/bench-hyperelastic.md); both Debian builds of PETSc have it.
+    The factor only preconditions GMRES, so the converged state is the same: both solves
+    stop at the relative residual 1e-8 (fem.solvers.newton.RTOL) and agree to 1e-9."""
+    from fem import compat
+    from fem.solvers import newton
+
+    assert compat.has_cholmod()
+    pts = np.array([[1.0, 4.0, 1.0], [0.5, 3.5, 2.0], [3.0, 2.0, 3.0]])
+    results = []
+    for solver in ("auto", "mumps"):
+        monkeypatch.setattr(newton, "FACTOR_SOLVER", solver)
+        model = _small_model()
+        frame = model.solve_path([0.4])[0]
+        results.append((model.newton.factor_solver, frame.reaction_force_n,
+                        frame.displacement_at(pts)))
+        model.release()
+    (name_a, force_a, u_a), (name_b, force_b, u_b) = results
+    assert (name_a, name_b) == ("cholmod", "mumps")
+    assert abs(force_a / force_b - 1) < 1e-9
+    assert np.abs(u_a - u_b).max() < 1e-9 * 0.4  # mm, of the 0.4 mm push
+
+
+def test_indefinite_tangent_falls_back_from_cholmod_to_mumps(capfd):
+    """CHOLMOD's LL^T stops on a tangent that is not positive definite (PETSc error 81);
+    the solve is redone with MUMPS's LDL^T, which the solver keeps. Problem: the linear
+    Helmholtz equation -lap u - k^2 u = 1 on the unit cube, u = 0 on its boundary, with
+    k^2 = 45 between the first two Dirichlet eigenvalues 3 pi^2 = 29.6 and 6 pi^2 = 59.2
+    (the operator is indefinite and regular); its solution from MUMPS alone is the
+    reference (to 1e-10), and CHOLMOD prints nothing."""
+    import dolfinx
+    import dolfinx.fem
+    import dolfinx.mesh
+    import ufl
+
+    from fem import compat
+    from fem.solvers.newton import NewtonSolver
+
+    msh = dolfinx.mesh.create_unit_cube(COMM, 8, 8, 8, dolfinx.mesh.CellType.tetrahedron)
+    space = compat.scalar_space(msh, 1)
+    facets = dolfinx.mesh.locate_entities_boundary(msh, 2, lambda x: np.full(x.shape[1], True))
+    bc = dolfinx.fem.dirichletbc(0.0, dolfinx.fem.locate_dofs_topological(space, 2, facets),
+                                 space)
+    solutions = []
+    for solver in ("cholmod", "mumps"):
+        u = dolfinx.fem.Function(space)
+        v, du = ufl.TestFunction(space), ufl.TrialFunction(space)
+        residual = (ufl.inner(ufl.grad(u), ufl.grad(v)) - 45.0 * u * v - v) * ufl.dx
+        newton = NewtonSolver(residual, ufl.derivative(residual, u, du), u,
+                              factor_solver=solver,
+                              petsc_options={"mat_cholmod_factor": "supernodal"})
+        newton.set_bcs([bc])
+        its, rel = newton.solve()
+        assert rel <= 1e-8 and newton.factor_solver == "mumps"
+        solutions.append(u.x.array.copy())
+        newton.destroy()
+    scale = np.abs(solutions[1]).max()
+    assert scale > 0 and np.abs(solutions[0] - solutions[1]).max() < 1e-10 * scale
+    assert "CHOLMOD" not in capfd.readouterr().err
 
 
 def test_rounded_face_contact_is_unilateral_and_path_independent(tmp_path):

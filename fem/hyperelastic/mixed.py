@@ -78,6 +78,9 @@ class MixedHyperelasticFEM(HyperelasticFEM):
     "neo-hookean"`` like the displacement model's.
     """
 
+    factor_solver = "mumps"
+    """The Taylor-Hood tangent is a saddle point (indefinite): MUMPS's LDL^T with pivoting."""
+
     def __init__(self, volume: Volume, *, contact="frictionless", bottom="clamped",
                  edge_radius_mm=0.0, quadrature_degree=QUADRATURE_DEGREE, element="TH"):
         if element != "TH":

@@ -209,8 +209,12 @@ class HyperelasticFEM(FEM):
         self._contact_key = None
         self.bcs = list(self._static_bcs)
 
+    factor_solver = None
+    """Factorisation of the tangent (None: :data:`fem.solvers.newton.FACTOR_SOLVER`)."""
+
     def _assemble(self):
-        self.newton = NewtonSolver(self._residual_ufl, self._tangent_ufl, self._u)
+        self.newton = NewtonSolver(self._residual_ufl, self._tangent_ufl, self._u,
+                                   factor_solver=self.factor_solver)
 
     def _face(self, depth_mm: float):
         """Per top y-dof: the face's push and whether it is on the flat part.

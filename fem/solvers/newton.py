@@ -1,9 +1,11 @@
 """Newton's method through PETSc SNES, and load stepping with automatic step cutting.
 
-:class:`NewtonSolver` drives ``snes_type newtonls`` (backtracking line search) on a
-UFL residual and its tangent, with MUMPS for every linear step, under its own PETSc
-options prefix. Dirichlet values are lifted in the first iteration of each step, so
-a step may start from any predictor. A step converges when
+:class:`NewtonSolver` drives ``snes_type newtonls`` (full steps; a backtracking line
+search when a failed solve is retried) on a UFL residual and its tangent, with a sparse
+Cholesky factorisation for every linear step (:data:`FACTOR_SOLVER`: SuiteSparse's
+CHOLMOD in a serial run, MUMPS's LDL^T under MPI or when CHOLMOD finds the tangent
+indefinite), under its own PETSc options prefix. Dirichlet values are lifted in the first
+iteration of each step, so a step may start from any predictor. A step converges when
 
 ``||R_free|| <= rtol * ||R_constrained||``
 
@@ -11,7 +13,7 @@ a step may start from any predictor. A step converges when
 ones, both in N), checked again after SNES returns.
 
 Linear steps (``krylov=True``, the default): GMRES on the current tangent, right-
-preconditioned by the MUMPS factorisation of an older tangent kept in a separate matrix
+preconditioned by the factorisation of an older tangent kept in a separate matrix
 ``P``; ``P`` is refactorised only when the Dirichlet set changed, or the last GMRES solve
 took more than :data:`KRYLOV_REFACTOR_ITS` iterations, so the factorisation carries over
 iterations, active-set rounds and load steps (measured: 20 instead of 56 factorisations
@@ -21,7 +23,9 @@ cuts the residual by :data:`REUSE_CONTRACTION`. Either way a solve that fails is
 plain Newton (a new factorisation every iteration) from its start.
 
 :func:`walk` walks a load parameter (the probe depth, mm) through requested stops,
-halving a failed step down to a minimum and growing it again after easy ones.
+halving a failed step down to a minimum and growing it again after easy ones; a remainder
+of at most a quarter step before a stop joins the step (breast 4.5 mm frame: 3.25 -> 4.5 mm
+in one step, 41 against 45 iterations).
 """
 
 from __future__ import annotations
@@ -58,6 +62,22 @@ REUSE_MAX_ITERATIONS = 40
 """Iteration limit of a solve that reuses factorisations (its iterations are cheap)."""
 RTOL = 1e-8
 """Accepted relative residual of a load step (issue 13)."""
+LINE_SEARCH = "basic"
+"""SNES line search of a solve: full Newton steps. The retry of a failed solve (plain
+Newton, see :meth:`NewtonSolver.solve`) backtracks (``"bt"``). Measured on the breast
+scene's 4.5 mm frame: backtracking cut the steps of the last load step's contact rounds to
+lambda = 0.15-0.45 for three to four iterations each, full steps converged there in 12
+iterations against 17, the same state (force 0.7249 N); the thesis sweep took the full
+step everywhere either way (docs/bench-hyperelastic.md)."""
+FACTOR_SOLVER = "auto"
+"""The factorisation of the tangent: ``"auto"`` (CHOLMOD in a serial run when PETSc has it,
+else MUMPS), ``"cholmod"`` or ``"mumps"``. Measured on the breast scene's 4.5 mm
+neo-Hookean frame (33,075 dofs, the same 15 factorisations and 355 back-solves): CHOLMOD
+0.61 s per factorisation and 19 ms per back-solve against MUMPS's 0.82 s and 32 ms, the
+frame 27.8 s against 35.0 s (docs/bench-hyperelastic.md). CHOLMOD is serial and needs a
+positive definite tangent (LL^T): under MPI MUMPS is used, and a solve whose CHOLMOD
+factorisation fails (an indefinite tangent) is redone with MUMPS's LDL^T with pivoting,
+which the solver then keeps."""
 WORKSPACE_PERCENT = 80
 """MUMPS ICNTL(14): extra workspace (percent over the analysis estimate) to start with."""
 MAX_WORKSPACE_PERCENT = 1280
@@ -120,6 +140,9 @@ class NewtonSolver:
         Extra or replacing SNES/KSP/PC options (without prefix).
     krylov : bool
         GMRES preconditioned by a kept factorisation (see the module docstring).
+    factor_solver : str, optional
+        ``"auto"``, ``"cholmod"`` or ``"mumps"`` (:data:`FACTOR_SOLVER`); ``"cholmod"``
+        falls back to MUMPS under MPI or without CHOLMOD.
 
     Attributes
     ----------
@@ -127,10 +150,12 @@ class NewtonSolver:
         Tangents factorised so far (Krylov mode: copies into ``P``).
     krylov_iterations : int
         GMRES iterations so far (Krylov mode).
+    factor_solver : str
+        ``"cholmod"`` or ``"mumps"``: the factorisation in use.
     """
 
     def __init__(self, residual, tangent, u, *, max_iterations=25, rtol=RTOL,
-                 petsc_options=None, krylov=True):
+                 petsc_options=None, krylov=True, factor_solver=None):
         petsc = compat.petsc
         self.u = u
         self.comm = u.function_space.mesh.comm
@@ -139,7 +164,12 @@ class NewtonSolver:
         self.bcs = []
         self.constrained = np.zeros(0, dtype=np.int32)  # owned constrained dofs (local)
         self.b = petsc.create_vector(self._R)
-        self.A = petsc.create_matrix(self._J)
+        # Krylov mode: the tangent GMRES multiplies by is assembled into a block matrix (one
+        # 3 x 3 block per node pair: 3.2x faster to assemble than AIJ, measured on a 46,875-dof
+        # P2 tangent, 0.137 against 0.433 s) and converted into the AIJ matrix ``P`` that is
+        # factorised (CHOLMOD reads AIJ; 8 ms with the pattern kept)
+        blocked = bool(krylov) and u.function_space.dofmap.index_map_bs > 1
+        self.A = petsc.create_matrix(self._J, "baij") if blocked else petsc.create_matrix(self._J)
         self.x = compat.petsc_vec(u).copy()
         self.rtol = float(rtol)
         self.max_iterations = int(max_iterations)
@@ -156,15 +186,18 @@ class NewtonSolver:
         self.prefix = f"sonofem_newton{next(_prefix_counter)}_"
         self._reaction_norm = 0.0
         self.workspace_grown = 0  # out-of-memory factorisations redone with more workspace
+        self.factor_solver = _factor_solver(factor_solver or FACTOR_SOLVER, self.comm)
+        self._factor_failed = False  # the last solve failed in a CHOLMOD factorisation
         opts = {
             "snes_type": "newtonls",
-            "snes_linesearch_type": "bt",
+            "snes_linesearch_type": LINE_SEARCH,
             "snes_max_it": int(max_iterations),
             "snes_divergence_tolerance": -1,
             "ksp_type": "preonly",
             "pc_type": "cholesky",
-            "pc_factor_mat_solver_type": "mumps",
-            "mat_mumps_icntl_14": WORKSPACE_PERCENT,
+            "pc_factor_mat_solver_type": self.factor_solver,
+            "mat_mumps_icntl_14": WORKSPACE_PERCENT,  # read if MUMPS takes over
+            "mat_cholmod_print": 1,  # errors only: an indefinite tangent is handled here
         }
         if self.krylov:
             opts.update({"ksp_type": "gmres", "ksp_pc_side": "right", "ksp_rtol": KRYLOV_RTOL,
@@ -249,7 +282,10 @@ class NewtonSolver:
         if stale:
             self._changes = 0
             if self._p_filled:
-                A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                if A.getType() == P.getType():
+                    A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                else:  # BAIJ -> AIJ, values into P's own pattern (same object, kept factor)
+                    A.convert(P.getType(), P)
             else:  # first time: assembled (an unfilled matrix has no pattern to copy into)
                 compat.petsc.assemble_matrix(P, self._J, bcs=self.bcs)
                 P.assemble()
@@ -324,11 +360,23 @@ class NewtonSolver:
             spent = self.snes.getIterationNumber()
             self._p_valid = False  # plain Newton: a new factorisation every iteration
             self._restore(start)
-            its, rel = self._solve_with_workspace(False, start)
+            self._set_line_search("bt")
+            try:
+                its, rel = self._solve_with_workspace(False, start)
+            finally:
+                self._set_line_search(LINE_SEARCH)
             return its + spent, rel
         finally:
             start.destroy()
             self.rtol = saved_rtol
+
+    def _set_line_search(self, kind: str) -> None:
+        """SNES line search ``kind`` from now on (petsc4py has no SNESLineSearch object)."""
+        key = self.prefix + "snes_linesearch_type"
+        options = PETSc.Options()
+        if options.getString(key, None) != kind:
+            options[key] = kind
+            self.snes.setFromOptions()
 
     def _restore(self, start) -> None:
         start.copy(compat.petsc_vec(self.u))
@@ -343,7 +391,7 @@ class NewtonSolver:
             try:
                 return self._solve_once(reuse)
             except NewtonFailure:
-                if not self._grow_workspace():
+                if not (self._leave_cholmod() or self._grow_workspace()):
                     raise
                 self._p_valid = False  # refactorise with the new workspace
                 self._restore(start)
@@ -354,6 +402,20 @@ class NewtonSolver:
             return int(self.snes.getKSP().getPC().getFactorMatrix().getMumpsIcntl(14))
         except Exception:  # not factored yet, or not MUMPS
             return None
+
+    def _leave_cholmod(self) -> bool:
+        """After a failed CHOLMOD factorisation: MUMPS from now on; False if not that."""
+        if self.factor_solver != "cholmod" or not self._factor_failed:
+            return False
+        self.factor_solver = "mumps"
+        self._factor_failed = False
+        PETSc.Options()[self.prefix + "pc_factor_mat_solver_type"] = "mumps"
+        pc = self.snes.getKSP().getPC()
+        pc.reset()
+        pc.setType("cholesky")
+        pc.setFactorSolverType("mumps")
+        pc.setFromOptions()
+        return True
 
     def _grow_workspace(self) -> bool:
         """Double ICNTL(14) after an out-of-memory factorisation; False if not that."""
@@ -376,9 +438,12 @@ class NewtonSolver:
         self._norms = []
         saved, self.reuse_factor = self.reuse_factor, reuse
         self.snes.setTolerances(max_it=REUSE_MAX_ITERATIONS if reuse else self.max_iterations)
+        self._factor_failed = False
         try:
             self.snes.solve(None, self.x)
         except PETSc.Error as exc:
+            # CHOLMOD raises on a tangent that is not positive definite (PETSc error 81)
+            self._factor_failed = self.factor_solver == "cholmod"
             raise NewtonFailure(f"PETSc error {exc}") from None
         finally:
             self.reuse_factor = saved
@@ -386,6 +451,9 @@ class NewtonSolver:
         its = self.snes.getIterationNumber()
         self._set_state(self.x)
         if reason <= 0:
+            self._factor_failed = (self.factor_solver == "cholmod" and self.snes.getKSP()
+                                   .getConvergedReason() == PETSc.KSP.ConvergedReason
+                                   .DIVERGED_PC_FAILED)
             raise NewtonFailure(f"SNES reason {reason} after {its} iterations"
                                 + self._linear_failure(reason))
         rel = self.relative_residual()
@@ -412,6 +480,15 @@ class NewtonSolver:
         for key in self._option_keys:
             options.delValue(key)
         self._option_keys = []
+
+
+def _factor_solver(name: str, comm) -> str:
+    """``"cholmod"`` or ``"mumps"`` for the requested ``name`` (see :data:`FACTOR_SOLVER`)."""
+    if name not in ("auto", "cholmod", "mumps"):
+        raise ValueError(f"factor_solver must be 'auto', 'cholmod' or 'mumps', not {name!r}")
+    if name == "mumps" or comm.size > 1 or not compat.has_cholmod():
+        return "mumps"
+    return "cholmod"
 
 
 def walk(stops_mm, attempt, *, first_step_mm=0.5, min_step_mm=0.01, max_step_mm=1.0,
@@ -448,7 +525,7 @@ def walk(stops_mm, attempt, *, first_step_mm=0.5, min_step_mm=0.01, max_step_mm=
     for stop in stops_mm:
         while depth < stop - 1e-12:
             target = min(depth + step, stop)
-            if stop - target < 0.25 * step:  # no sliver step before a stop
+            if stop - target <= 0.25 * step + 1e-9:  # no sliver step before a stop
                 target = stop
             start = time.perf_counter()
             try:
