@@ -16,6 +16,7 @@ pytestmark = pytest.mark.filterwarnings(
 )
 COMM = MPI.COMM_SELF
 ROCK_10 = [BASE, {"Angle": 10, "Axis": {"x": 1, "y": 0, "z": 0}}]
+ROCK_30 = [BASE, {"Angle": 30, "Axis": {"x": 1, "y": 0, "z": 0}}]
 
 
 def scene(rotation=BASE, **fem_keys):
@@ -148,6 +149,39 @@ def test_rocked_probe_touches_with_part_of_its_face():
     assert 0.0 < d.reaction_force_n < 0.5 * level.reaction_force_n
     assert d.max_penetration_mm <= contact.PENETRATION_TOL_MM
     assert d.pressure_force_n == pytest.approx(d.support_force_n, rel=1e-8)
+
+
+def test_rocked_30_degrees_deep_push_reaches_the_exact_gap_fixed_point():
+    # issue 16: the thesis's 25 mm cube pressed 4.5 mm by its 12 x 1 mm face (edges 5 mm)
+    # rocked 30 degrees (here E 10 kPa, nu 0.3, fast x Resolution 2: 14,025 dofs). The
+    # plain update of the face's position across its axis shrank its change by only about
+    # 0.66 per update here: 23 updates > GEOMETRY_UPDATES (20), FemSolverError "did not
+    # settle" (the default preset's failure of docs/bench-pose-table.md in small). With
+    # Anderson's mixing (fem/linear/fixed_point.py) measured 9 updates, 20 factorisations.
+    s = block_scene(ROCK_30, dim=(25.0, 25.0, 25.0), footprint=(12.0, 1.0), Patch="contact",
+                    EdgeRadius=5.0, Resolution=2.0)
+    model = contact.build(s, 4.5, comm=COMM)
+    try:
+        d = model.solve(4.5)
+        g = model._exact_penetration(model._u.x.array.reshape(-1, 3)[model._top_blocks])
+        _, lam, active = model._previous
+    finally:
+        model.release()
+    # the fixed point: the same mesh with GEOMETRY_TOL_MM = 1e-9 gives 0.20688383 N, by the
+    # plain update (57 updates) and by Anderson's (13) alike; at 1e-4 mm measured
+    # 0.20688352 (-1.5e-6; the plain update stopped at 1e-4 would be +3.7e-5)
+    assert d.reaction_force_n == pytest.approx(0.20688383, rel=1e-5)
+    # Signorini's conditions at the top nodes (issue 16's figures): no node deeper than
+    # 1e-6 mm in the face (measured 1.8e-15), the touching nodes on it (measured within
+    # 2.7e-11 mm) and pushed, not pulled (lambda > 0), the others off it (measured >= 2.7
+    # um), the pressure integral equal to the support reaction to 1e-8
+    touching = active & (lam > 0)
+    assert d.max_penetration_mm <= contact.PENETRATION_TOL_MM
+    assert np.all(np.abs(g[touching]) <= contact.PENETRATION_TOL_MM)
+    assert np.all(lam[active] >= 0.0) and touching.sum() > 50
+    assert np.all(g[~touching] < 0.0)
+    assert d.pressure_force_n == pytest.approx(d.support_force_n, rel=1e-8)
+    assert d.factorisations <= 30  # measured 20 (the plain update: 33 at 23 updates)
 
 
 def test_touch_offset_of_a_rocked_rounded_face():

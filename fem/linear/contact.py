@@ -56,6 +56,7 @@ from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError
 from fem.evaluation.lattice import sample_centroids_mm
 from fem.linear.contact_pdas import MAX_ROUNDS as MAX_ACTIVE_SET_ROUNDS
 from fem.linear.contact_pdas import SPRING_FACTOR, ActiveSetSolver, stiffness_matrix
+from fem.linear.fixed_point import AndersonMixer
 from fem.linear.model import FEM, check_depth, displacement_form, lame_parameters, strain
 from fem.mesh.volume import Volume
 from phantoms.errors import SceneError
@@ -68,6 +69,12 @@ MAX_ROUNDS = MAX_ACTIVE_SET_ROUNDS
 
 GEOMETRY_UPDATES = 20
 """Updates of the face's position across its axis at each node (``gap="exact"``)."""
+
+ANDERSON_DEPTH = 5
+"""Past updates of the face's position that Anderson's mixing combines
+(:mod:`fem.linear.fixed_point`; ``gap="exact"``). The plain update converges linearly, by
+only 0.66 per update on the thesis scene rocked 30 degrees at 4.5 mm: 22 updates, beyond
+:data:`GEOMETRY_UPDATES` (issue 16)."""
 
 GEOMETRY_TOL_MM = 1e-4
 """``gap="exact"`` stops when no node's face position ``s`` moves more than this, mm
@@ -435,6 +442,7 @@ class ContactFEM(FEM):
             lam = last_lam * (depth / last_depth)
         f0, s0 = solver.factorisations, solver.solves
         rounds = 0
+        mixer = AndersonMixer(self.comm, depth=ANDERSON_DEPTH)
         for _ in range(GEOMETRY_UPDATES + 1):
             un, lam, active, r = solver.solve(
                 s, reach, active, lam, tol_mm=PENETRATION_TOL_MM,
@@ -446,12 +454,17 @@ class ContactFEM(FEM):
             # exact gap: the face's point and normal where the node now is across the axis
             u = solver.u.x.array.reshape(-1, 3)[self._top_blocks]
             n = self.frame[:, 2]
-            s_new, reach_new, normals = self.face_offsets_mm(u - np.outer(u @ n, n))
-            change = self.comm.allreduce(float(np.max(np.abs(
-                np.where(reach_new | reach, s_new - s, 0.0))[self._top_owned], initial=0.0)),
-                op=MPI.MAX)
+            across = u - np.outer(u @ n, n)
+            s_new, reach_new, normals = self.face_offsets_mm(across)
+            residual = np.where(reach_new | reach, s_new - s, 0.0)[self._top_owned]
+            change = self.comm.allreduce(float(np.max(np.abs(residual), initial=0.0)),
+                                         op=MPI.MAX)
             if change <= GEOMETRY_TOL_MM:
                 break
+            # the next planes: Anderson's mixing of the updates so far (the first is plain)
+            nxt = mixer.update(across, residual)
+            if mixer.mixed:
+                s_new, reach_new, normals = self.face_offsets_mm(nxt)
             solver.set_normals(normals)
             s, reach = s_new, reach_new
         else:
