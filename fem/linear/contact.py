@@ -76,11 +76,15 @@ ANDERSON_DEPTH = 5
 only 0.66 per update on the thesis scene rocked 30 degrees at 4.5 mm: 22 updates, beyond
 :data:`GEOMETRY_UPDATES` (issue 16)."""
 
-GEOMETRY_TOL_MM = 1e-4
-"""``gap="exact"`` stops when no node's face position ``s`` moves more than this, mm
-(thesis scene, 1 and 2.5 mm: 1.2e-5 / 6e-6 in force and 0.12 / 0.16 um in the zone from
-1e-9 mm, with 6 / 14 factorisations instead of 11 / 23; the tangent planes keep every
-node out of the face whatever the tolerance)."""
+GEOMETRY_TOL_MM = 3e-5
+"""``gap="exact"`` stops when no node's face position ``s`` moves more than this, mm.
+With Anderson's mixing (:data:`ANDERSON_DEPTH`) the force is then within 1e-6 of the
+1e-9 mm fixed point at 1.5-4.5 mm on the thesis scene, level (``balanced``; 6 / 10 / 10 /
+9 factorisations at 1.5 / 2.5 / 3.5 / 4.5 mm along a sweep; the plain update stopped at
+1e-4 mm took 6 / 11 / 12 / 12 and was 1e-5 high, printing a 4th digit unlike the fixed
+point's at 3.5 mm). The tangent planes keep every node out of the face whatever the
+tolerance. (Before mixing, at 1e-4: 1.2e-5 / 6e-6 in force and 0.12 / 0.16 um in the zone
+from 1e-9 mm at 1 and 2.5 mm, with 6 / 14 factorisations instead of 11 / 23.)"""
 
 GAPS = ("exact", "linearised")
 """The gap where the nodes are (default: the face's point and normal updated until they
