@@ -78,13 +78,13 @@ only 0.66 per update on the thesis scene rocked 30 degrees at 4.5 mm: 22 updates
 
 GEOMETRY_TOL_MM = 3e-5
 """``gap="exact"`` stops when no node's face position ``s`` moves more than this, mm.
-With Anderson's mixing (:data:`ANDERSON_DEPTH`) the force is then within 1e-6 of the
+With Anderson's mixing (:data:`ANDERSON_DEPTH`) the force is then within 1.2e-6 of the
 1e-9 mm fixed point at 1.5-4.5 mm on the thesis scene, level (``balanced``; 6 / 10 / 10 /
 9 factorisations at 1.5 / 2.5 / 3.5 / 4.5 mm along a sweep; the plain update stopped at
-1e-4 mm took 6 / 11 / 12 / 12 and was 1e-5 high, printing a 4th digit unlike the fixed
-point's at 3.5 mm). The tangent planes keep every node out of the face whatever the
-tolerance. (Before mixing, at 1e-4: 1.2e-5 / 6e-6 in force and 0.12 / 0.16 um in the zone
-from 1e-9 mm at 1 and 2.5 mm, with 6 / 14 factorisations instead of 11 / 23.)"""
+1e-4 mm took 6 / 11 / 12 / 12 and was up to 1.1e-5 high); alone at 1 / 2.5 mm within
+8e-6 / 1.2e-6 with 6 / 13 factorisations (plain at 1e-4: 1.2e-5 / 6e-6 in force, 0.12 /
+0.16 um in the zone, 6 / 14 factorisations; 11 / 23 to 1e-9 mm). The tangent planes keep
+every node out of the face whatever the tolerance."""
 
 GAPS = ("exact", "linearised")
 """The gap where the nodes are (default: the face's point and normal updated until they
