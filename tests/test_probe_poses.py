@@ -187,8 +187,8 @@ def test_turned_30_degrees_converges_with_the_contact_patch():
     # +3.3 % between Resolution 1.4 and 1.0 on this block; 2.15 % on the thesis scene at
     # 66k / 136k dofs); with the contact patch's rounded face it does (measured +0.86 %
     # here; on the thesis scene 0.03 % in force, 27 um in the zone on the unbanded meshes,
-    # `python benchmarks/bench_poses.py --turn 30 --patch contact`, and 0.39 %, 10.5 um on
-    # the banded contact meshes, `python benchmarks/bench_contact_refinement.py`; both in
+    # `python benchmarks/bench_poses.py --turn 30 --patch contact`, and 0.47 %, 5.1 um on
+    # the two finest banded contact meshes, `benchmarks/bench_contact_refinement.py`; both in
     # docs/bench-poses.md). 16 x 8 x 16 mm block,
     # 6 x 2 mm face with 1 mm edges, 0.5 mm, full model
     forces = {}
