@@ -167,7 +167,8 @@ class NewtonSolver:
         # Krylov mode: the tangent GMRES multiplies by is assembled into a block matrix (one
         # 3 x 3 block per node pair: 3.2x faster to assemble than AIJ, measured on a 46,875-dof
         # P2 tangent, 0.137 against 0.433 s) and converted into the AIJ matrix ``P`` that is
-        # factorised (CHOLMOD reads AIJ; 8 ms with the pattern kept)
+        # factorised (CHOLMOD reads AIJ; the conversion into the kept pattern took 8 ms on an
+        # unfactorised matrix, 40 ms per refactorisation inside the breast frame's solve)
         blocked = bool(krylov) and u.function_space.dofmap.index_map_bs > 1
         self.A = petsc.create_matrix(self._J, "baij") if blocked else petsc.create_matrix(self._J)
         self.x = compat.petsc_vec(u).copy()
