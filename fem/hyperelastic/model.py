@@ -380,8 +380,9 @@ class HyperelasticFEM(FEM):
                 # the rounds before the set stops changing are solved to ACTIVE_SET_RTOL,
                 # the last one to the full rtol (and checked once more)
                 # (an intermediate step of a walk: INTERMEDIATE_UPDATES updates)
-                tight = self.edge_radius_mm <= 0
+                # (no update to come: one solve to the full rtol)
                 updates = MAX_CONTACT_ROUNDS if final else INTERMEDIATE_UPDATES
+                tight = self.edge_radius_mm <= 0 or updates == 0
                 its, res = self.newton.solve(None if tight else ACTIVE_SET_RTOL)
                 for _ in range(MAX_CONTACT_ROUNDS):
                     if updates > 0 and self._update_contact(depth):

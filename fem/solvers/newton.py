@@ -14,7 +14,11 @@ ones, both in N), checked again after SNES returns.
 
 Linear steps (``krylov=True``, the default): GMRES on the current tangent, right-
 preconditioned by the factorisation of an older tangent kept in a separate matrix
-``P``; ``P`` is refactorised only when the Dirichlet set changed, or the last GMRES solve
+``P``, as FGMRES (with a fixed preconditioner the same iterates, but the preconditioned
+basis is kept, so the solution costs no extra back-solve: breast 4.5 mm frame, 252
+instead of 288 back-solves) and solved only as far as the Newton step needs
+(:data:`KRYLOV_RTOL_MAX`); ``P`` is refactorised only when the Dirichlet set changed by
+more than :data:`KRYLOV_KEEP_CHANGES` dofs, or the last GMRES solve
 took more than :data:`KRYLOV_REFACTOR_ITS` iterations, so the factorisation carries over
 iterations, active-set rounds and load steps (measured: 20 instead of 56 factorisations
 and 68 instead of 135 iterations on the thesis path, docs/bench-hyperelastic.md). With
@@ -44,14 +48,26 @@ from fem.solvers import mumps_errors
 
 _prefix_counter = itertools.count()
 KRYLOV_RTOL = 1e-4
-"""Relative (unpreconditioned) residual of each GMRES solve of the Krylov mode."""
+"""Tightest relative (unpreconditioned) residual of a GMRES solve of the Krylov mode."""
+KRYLOV_RTOL_MAX = 1e-2
+"""Loosest relative residual of a GMRES solve. Each Newton iteration solves its linear
+step only as far as the acceptance test needs (an inexact Newton method):
+``eta = KRYLOV_GOAL_FRACTION * goal / ||F||`` clipped to [:data:`KRYLOV_RTOL`,
+:data:`KRYLOV_RTOL_MAX`], with ``goal`` the out-of-balance force (N) that accepts the solve
+and ``||F||`` the current one; far from it the step is cut by 1e-2, the last one to the
+goal. Eisenstat and Walker's forcing terms (``-snes_ksp_ew``) follow the convergence rate
+instead: measured on the breast 4.5 mm frame, 93 Newton iterations and 9 load steps
+against 36 and 5 (docs/bench-hyperelastic.md)."""
+KRYLOV_GOAL_FRACTION = 0.3
+"""See :data:`KRYLOV_RTOL_MAX`: the linear residual aimed at, as a fraction of the goal."""
 KRYLOV_REFACTOR_ITS = 12
 """Krylov mode: the preconditioner is refactorised from the current tangent after a
 GMRES solve that took more iterations than this (or failed)."""
-KRYLOV_KEEP_CHANGES = 0
+KRYLOV_KEEP_CHANGES = 3
 """Krylov mode: the preconditioner is kept when at most this many dofs (all ranks) changed
-between the old and the new Dirichlet set (an active-set round adding a few points);
-beyond it ``P`` is refactorised."""
+between the old and the new Dirichlet set (an active-set round adding or releasing a few
+points: GMRES absorbs a change of rank <= 3 in a few iterations, cheaper than a new
+factorisation); beyond it ``P`` is refactorised."""
 KRYLOV_MAX_ITS = 40
 """Krylov mode: GMRES iteration limit (an unconverged direction still goes to the line
 search; the next iteration refactorises)."""
@@ -201,7 +217,7 @@ class NewtonSolver:
             "mat_cholmod_print": 1,  # errors only: an indefinite tangent is handled here
         }
         if self.krylov:
-            opts.update({"ksp_type": "gmres", "ksp_pc_side": "right", "ksp_rtol": KRYLOV_RTOL,
+            opts.update({"ksp_type": "fgmres", "ksp_pc_side": "right", "ksp_rtol": KRYLOV_RTOL,
                          "ksp_atol": 0.0, "ksp_max_it": KRYLOV_MAX_ITS,
                          "ksp_gmres_restart": KRYLOV_MAX_ITS,
                          "snes_max_linear_solve_fail": 1000})
@@ -270,6 +286,9 @@ class NewtonSolver:
         A.assemble()
         ksp = snes.getKSP()
         its = ksp.getIterationNumber()
+        if self._norms:  # inexact Newton: see KRYLOV_RTOL_MAX (the norms are global)
+            eta = KRYLOV_GOAL_FRACTION * self._goal() / max(self._norms[-1], 1e-300)
+            ksp.setTolerances(rtol=min(KRYLOV_RTOL_MAX, max(KRYLOV_RTOL, eta)))
         if self._solve_started:
             self.krylov_iterations += its
         stale = (not self._p_valid or not self.reuse_factor
@@ -295,12 +314,19 @@ class NewtonSolver:
             self.factorisations += 1
 
 
+    def _goal(self) -> float:
+        """Out-of-balance force (N, all free dofs) at which SNES stops.
+
+        A tenth of the accepted ``rtol`` times the reaction, so the check after SNES passes.
+        """
+        return self.rtol * 0.1 * max(self._reaction_norm, 1e-300)
+
     def _converged(self, snes, its, norms):
         fnorm = norms[2]
         self._norms.append(fnorm)
         if not np.isfinite(fnorm):
             return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
-        if its > 0 and fnorm <= self.rtol * 0.1 * max(self._reaction_norm, 1e-300):
+        if its > 0 and fnorm <= self._goal():
             return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
         if its >= snes.getTolerances()[3]:
             return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
