@@ -297,11 +297,13 @@ def test_cholmod_factor_gives_the_mumps_solution(monkeypatch):
 
 def test_indefinite_tangent_falls_back_from_cholmod_to_mumps(capfd):
     """CHOLMOD's LL^T stops on a tangent that is not positive definite (PETSc error 81);
-    the solve is redone with MUMPS's LDL^T, which the solver keeps. Problem: the linear
-    Helmholtz equation -lap u - k^2 u = 1 on the unit cube, u = 0 on its boundary, with
-    k^2 = 45 between the first two Dirichlet eigenvalues 3 pi^2 = 29.6 and 6 pi^2 = 59.2
-    (the operator is indefinite and regular); its solution from MUMPS alone is the
-    reference (to 1e-10), and CHOLMOD prints nothing."""
+    the solve is redone with MUMPS's LDL^T, which the solver keeps until
+    ``restore_factor_solver`` (after an accepted load step), and the next solve falls back
+    again. Problem: the linear Helmholtz equation -lap u - k^2 u = 1 on the unit cube,
+    u = 0 on its boundary, with k^2 = 45 between the first two Dirichlet eigenvalues
+    3 pi^2 = 29.6 and 6 pi^2 = 59.2 (the operator is indefinite and regular); its solution
+    from MUMPS alone is the reference (to 1e-10), and CHOLMOD prints nothing on either
+    stream."""
     import dolfinx
     import dolfinx.fem
     import dolfinx.mesh
@@ -327,10 +329,20 @@ def test_indefinite_tangent_falls_back_from_cholmod_to_mumps(capfd):
         its, rel = newton.solve()
         assert rel <= 1e-8 and newton.factor_solver == "mumps"
         solutions.append(u.x.array.copy())
+        if solver == "cholmod":  # back to CHOLMOD, which fails again on the next solve
+            newton.restore_factor_solver()
+            assert newton.factor_solver == "cholmod"
+            u.x.array[:] = 0.0
+            its, rel = newton.solve()
+            assert rel <= 1e-8 and newton.factor_solver == "mumps"
+            solutions.append(u.x.array.copy())
         newton.destroy()
-    scale = np.abs(solutions[1]).max()
-    assert scale > 0 and np.abs(solutions[0] - solutions[1]).max() < 1e-10 * scale
-    assert "CHOLMOD" not in capfd.readouterr().err
+    scale = np.abs(solutions[-1]).max()
+    assert scale > 0
+    for first in solutions[:-1]:
+        assert np.abs(first - solutions[-1]).max() < 1e-10 * scale
+    printed = capfd.readouterr()
+    assert "CHOLMOD" not in printed.err and "CHOLMOD" not in printed.out
 
 
 def test_rounded_face_contact_is_unilateral_and_path_independent(tmp_path):

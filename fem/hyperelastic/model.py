@@ -406,6 +406,7 @@ class HyperelasticFEM(FEM):
         raise error
 
     def _accept(self, rep, progress):
+        self.newton.restore_factor_solver()
         self._history.append((rep.depth_mm, self._u.x.array.copy()))
         del self._history[:-2]
         if progress is not None:

@@ -93,7 +93,8 @@ neo-Hookean frame (33,075 dofs, the same 15 factorisations and 355 back-solves):
 frame 27.8 s against 35.0 s (docs/bench-hyperelastic.md). CHOLMOD is serial and needs a
 positive definite tangent (LL^T): under MPI MUMPS is used, and a solve whose CHOLMOD
 factorisation fails (an indefinite tangent) is redone with MUMPS's LDL^T with pivoting,
-which the solver then keeps."""
+which the solver keeps until :meth:`NewtonSolver.restore_factor_solver` (the hyperelastic
+model calls it after each accepted load step)."""
 WORKSPACE_PERCENT = 80
 """MUMPS ICNTL(14): extra workspace (percent over the analysis estimate) to start with."""
 MAX_WORKSPACE_PERCENT = 1280
@@ -204,6 +205,7 @@ class NewtonSolver:
         self._reaction_norm = 0.0
         self.workspace_grown = 0  # out-of-memory factorisations redone with more workspace
         self.factor_solver = _factor_solver(factor_solver or FACTOR_SOLVER, self.comm)
+        self._chosen_solver = self.factor_solver
         self._factor_failed = False  # the last solve failed in a CHOLMOD factorisation
         opts = {
             "snes_type": "newtonls",
@@ -214,7 +216,7 @@ class NewtonSolver:
             "pc_type": "cholesky",
             "pc_factor_mat_solver_type": self.factor_solver,
             "mat_mumps_icntl_14": WORKSPACE_PERCENT,  # read if MUMPS takes over
-            "mat_cholmod_print": 1,  # errors only: an indefinite tangent is handled here
+            "mat_cholmod_print": 0,  # silent: an indefinite tangent is handled here
         }
         if self.krylov:
             opts.update({"ksp_type": "fgmres", "ksp_pc_side": "right", "ksp_rtol": KRYLOV_RTOL,
@@ -431,18 +433,37 @@ class NewtonSolver:
             return None
 
     def _leave_cholmod(self) -> bool:
-        """After a failed CHOLMOD factorisation: MUMPS from now on; False if not that."""
+        """After a failed CHOLMOD factorisation: MUMPS (until :meth:`restore_factor_solver`).
+
+        Returns False if the last failure was not that.
+        """
         if self.factor_solver != "cholmod" or not self._factor_failed:
             return False
-        self.factor_solver = "mumps"
         self._factor_failed = False
-        PETSc.Options()[self.prefix + "pc_factor_mat_solver_type"] = "mumps"
+        self._use_factor_solver("mumps")
+        return True
+
+    def restore_factor_solver(self) -> None:
+        """The factorisation chosen at construction again (after a MUMPS fallback).
+
+        Called after an accepted load step: the tangent that was not positive definite
+        belonged to an iterate of that step, and the tangents of converged states are
+        (a stable equilibrium). Measured on the breast 4.5 mm frame on a 5 % coarser mesh
+        (26,775 dofs): one failure at 2.25 mm otherwise leaves the last three steps to
+        MUMPS (docs/bench-hyperelastic.md).
+        """
+        if self.factor_solver != self._chosen_solver:
+            self._use_factor_solver(self._chosen_solver)
+            self._p_valid = False
+
+    def _use_factor_solver(self, name: str) -> None:
+        self.factor_solver = name
+        PETSc.Options()[self.prefix + "pc_factor_mat_solver_type"] = name
         pc = self.snes.getKSP().getPC()
         pc.reset()
         pc.setType("cholesky")
-        pc.setFactorSolverType("mumps")
+        pc.setFactorSolverType(name)
         pc.setFromOptions()
-        return True
 
     def _grow_workspace(self) -> bool:
         """Double ICNTL(14) after an out-of-memory factorisation; False if not that."""
