@@ -54,10 +54,11 @@ KRYLOV_RTOL_MAX = 1e-2
 step only as far as the acceptance test needs (an inexact Newton method):
 ``eta = KRYLOV_GOAL_FRACTION * goal / ||F||`` clipped to [:data:`KRYLOV_RTOL`,
 :data:`KRYLOV_RTOL_MAX`], with ``goal`` the out-of-balance force (N) that accepts the solve
-and ``||F||`` the current one; far from it the step is cut by 1e-2, the last one to the
-goal. Eisenstat and Walker's forcing terms (``-snes_ksp_ew``) follow the convergence rate
-instead: measured on the breast 4.5 mm frame, 93 Newton iterations and 9 load steps
-against 36 and 5 (docs/bench-hyperelastic.md)."""
+and ``||F||`` the current one: far from the goal a linear step is solved to 1e-2, near it
+just far enough for the next residual to pass. Eisenstat and Walker's forcing terms
+(``-snes_ksp_ew``) follow the convergence rate instead: measured on the breast 4.5 mm
+frame, 93 Newton iterations and 9 load steps against 36 and 5
+(docs/bench-hyperelastic.md)."""
 KRYLOV_GOAL_FRACTION = 0.3
 """See :data:`KRYLOV_RTOL_MAX`: the linear residual aimed at, as a fraction of the goal."""
 KRYLOV_REFACTOR_ITS = 12
@@ -447,10 +448,10 @@ class NewtonSolver:
         """The factorisation chosen at construction again (after a MUMPS fallback).
 
         Called after an accepted load step: the tangent that was not positive definite
-        belonged to an iterate of that step, and the tangents of converged states are
-        (a stable equilibrium). Measured on the breast 4.5 mm frame on a 5 % coarser mesh
-        (26,775 dofs): one failure at 2.25 mm otherwise leaves the last three steps to
-        MUMPS (docs/bench-hyperelastic.md).
+        belonged to an iterate of that step, while the tangent of a converged state (a
+        stable equilibrium) is positive definite. Measured on the breast 4.5 mm frame on a
+        5 % coarser mesh (26,775 dofs): one failure at 2.25 mm otherwise leaves the last
+        three steps to MUMPS (docs/bench-hyperelastic.md).
         """
         if self.factor_solver != self._chosen_solver:
             self._use_factor_solver(self._chosen_solver)
