@@ -48,11 +48,6 @@ class AndersonMixer:
         self._g = []  # images G(x), newest last
         self.mixed = 0
 
-    def reset(self) -> None:
-        """Forget the history: the next update is the plain one."""
-        self._f.clear()
-        self._g.clear()
-
     def update(self, image, residual) -> np.ndarray:
         """The next iterate from ``G(x_k)`` (``image``, any shape) and the residual at ``x_k``.
 

@@ -316,7 +316,6 @@ class NewtonSolver:
             self._p_valid = True
             self.factorisations += 1
 
-
     def _goal(self) -> float:
         """Out-of-balance force (N, all free dofs) at which SNES stops.
 
