@@ -15,6 +15,7 @@ APT_PACKAGES=(
   openmpi-bin make git
   debootstrap            # `make test-other-release`: the suite on the other Debian release
   libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libx11-6   # pyvista/VTK off-screen (EGL)
+  python3-aiohttp chromium   # `sonofem live` (server) and its headless-browser test
 )
 
 SUDO=""
