@@ -249,3 +249,61 @@ def has_cholmod() -> bool:
 
     return any(PETSc.Sys.hasExternalPackage(name)
                for name in ("cholmod", "suitesparse", "SuiteSparse"))
+
+
+# -- PETSc / petsc4py names ---------------------------------------------------------------
+# Every PETSc enum value the package names, resolved here once: petsc4py renames some
+# between releases (KSP_DIVERGED_PCSETUP_FAILED of PETSc 3.18, Debian 12, became
+# KSP_DIVERGED_PC_FAILED in 3.19; both are -11), and a name missing on one release used
+# to surface only in a failure path (issue 25). tests/test_fem_compat.py checks that each
+# entry of PETSC_NAMES and PETSC_METHODS resolves on the running release, and that no
+# module outside this one spells a PETSc enum.
+
+PETSC_NAMES = {
+    "KSP_DIVERGED_PC_FAILED": ("KSP.ConvergedReason", "DIVERGED_PC_FAILED",
+                               "DIVERGED_PCSETUP_FAILED"),
+    "SNES_DIVERGED_FNORM_NAN": ("SNES.ConvergedReason", "DIVERGED_FNORM_NAN"),
+    "SNES_CONVERGED_FNORM_ABS": ("SNES.ConvergedReason", "CONVERGED_FNORM_ABS"),
+    "SNES_DIVERGED_MAX_IT": ("SNES.ConvergedReason", "DIVERGED_MAX_IT"),
+    "SNES_DIVERGED_LINEAR_SOLVE": ("SNES.ConvergedReason", "DIVERGED_LINEAR_SOLVE"),
+    "MAT_SAME_NONZERO_PATTERN": ("Mat.Structure", "SAME_NONZERO_PATTERN", "SAME_NZ"),
+    "MAT_SPD": ("Mat.Option", "SPD"),
+    "INSERT": ("InsertMode", "INSERT", "INSERT_VALUES"),
+    "ADD": ("InsertMode", "ADD", "ADD_VALUES"),
+    "ADD_VALUES": ("InsertMode", "ADD_VALUES", "ADD"),
+    "FORWARD": ("ScatterMode", "FORWARD", "SCATTER_FORWARD"),
+    "REVERSE": ("ScatterMode", "REVERSE", "SCATTER_REVERSE"),
+}
+"""name here -> (petsc4py owner under ``PETSc``, candidate attribute names, first wins)."""
+
+PETSC_METHODS = (
+    "Mat.getMumpsIcntl", "Mat.setMumpsIcntl", "Mat.getMumpsInfog", "PC.getFactorMatrix",
+    "PC.setFactorSolverType", "Sys.hasExternalPackage", "KSP.setConvergenceTest",
+    "KSP.monitorCancel", "KSP.setMonitor", "SNES.setMonitor", "SNES.setConvergenceTest",
+)
+"""petsc4py methods the package calls whose presence differs between releases or builds."""
+
+
+def _petsc_name(owner: str, *candidates: str):
+    from petsc4py import PETSc
+
+    obj = PETSc
+    for part in owner.split("."):
+        obj = getattr(obj, part)
+    for name in candidates:
+        if hasattr(obj, name):
+            return getattr(obj, name)
+    raise ImportError(f"petsc4py {_petsc4py_version()} has none of PETSc.{owner}."
+                      f"{{{', '.join(candidates)}}}: add this release's name to "
+                      "fem/compat.py PETSC_NAMES")
+
+
+def _petsc4py_version() -> str:
+    import petsc4py
+
+    return getattr(petsc4py, "__version__", "?")
+
+
+# resolved at import, so a release lacking a name fails on the first command, not in the
+# failure path that needs it
+globals().update({key: _petsc_name(*spec) for key, spec in PETSC_NAMES.items()})

@@ -209,7 +209,7 @@ def _mms_error(element, n):
     A.assemble()
     b = compat.petsc.assemble_vector(L)
     compat.petsc.apply_lifting(b, [a], bcs=[[bc]])
-    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    b.ghostUpdate(addv=compat.ADD, mode=compat.REVERSE)
     compat.petsc.set_bc(b, [bc])
     ksp = PETSc.KSP().create(COMM)
     ksp.setOperators(A)

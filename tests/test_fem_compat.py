@@ -78,3 +78,80 @@ def test_write_meshtags(cube_mesh, tmp_path):
     # the XDMF index names the tags grid and points at the HDF5 heavy data
     assert 'Name="material"' in text
     assert path.with_suffix(".h5").stat().st_size > 0
+
+
+def test_every_petsc_name_exists_on_this_release():
+    """Each PETSc enum and method fem.compat names resolves on the running petsc4py (issue
+    25: KSP.ConvergedReason.DIVERGED_PC_FAILED is DIVERGED_PCSETUP_FAILED in 3.18, so the
+    Newton failure path raised AttributeError on Debian 12). Values from PETSc's C headers:
+    KSP_DIVERGED_PC_FAILED = -11, SNES_DIVERGED_LINEAR_SOLVE = -3 on every release."""
+    from petsc4py import PETSc
+
+    for key, (owner, *candidates) in compat.PETSC_NAMES.items():
+        obj = PETSc
+        for part in owner.split("."):
+            obj = getattr(obj, part)
+        assert any(hasattr(obj, name) for name in candidates), (key, owner, candidates)
+        assert getattr(compat, key) == getattr(obj, next(n for n in candidates
+                                                         if hasattr(obj, n)))
+    for method in compat.PETSC_METHODS:
+        obj = PETSc
+        for part in method.split("."):
+            obj = getattr(obj, part)
+        assert callable(obj), method
+    assert compat.KSP_DIVERGED_PC_FAILED == -11
+    assert compat.SNES_DIVERGED_LINEAR_SOLVE == -3
+
+
+def test_no_petsc_enum_spelled_outside_compat():
+    """Every PETSc enum goes through fem.compat.PETSC_NAMES: no ``PETSc.<Class>.<Enum>``
+    (or ``PETSc.InsertMode`` / ``ScatterMode``) in the package, its tests or benchmarks."""
+    import pathlib
+    import re
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    pattern = re.compile(r"PETSc\s*\.\s*(InsertMode|ScatterMode|NormType|"
+                         r"[A-Z][A-Za-z]*\s*\.\s*(ConvergedReason|Structure|Option|Type|"
+                         r"FailedReason))\b")
+    offenders = []
+    for folder in ("phantoms", "fem", "scatterers", "imaging", "sonofem", "tests",
+                   "benchmarks", "examples"):
+        for path in sorted((root / folder).rglob("*.py")):
+            if path.name == "compat.py" and path.parent.name == "fem":
+                continue
+            if path.name == "test_fem_compat.py":
+                continue
+            for match in pattern.finditer(path.read_text()):
+                offenders.append(f"{path.relative_to(root)}: {match.group(0)}")
+    assert offenders == []
+
+
+def test_newton_failure_under_cholmod_is_a_newton_failure():
+    """A Newton solve that stops on its iteration limit under CHOLMOD raises NewtonFailure
+    (which the load stepping cuts), not AttributeError (issue 25 finding 3: the reason test
+    named KSP.ConvergedReason.DIVERGED_PC_FAILED, absent from petsc4py 3.18). Problem:
+    -lap u + 50 u^3 = 100 on the unit cube, u = 0 on its boundary, one Newton iteration
+    allowed from u = 0 (the cubic term keeps one iteration from converging)."""
+    import dolfinx.mesh
+
+    from fem.solvers.newton import NewtonFailure, NewtonSolver
+
+    if not compat.has_cholmod():
+        pytest.skip("this PETSc build has no CHOLMOD")
+    msh = dolfinx.mesh.create_unit_cube(MPI.COMM_SELF, 4, 4, 4, dolfinx.mesh.CellType.tetrahedron)
+    space = compat.scalar_space(msh, 1)
+    facets = dolfinx.mesh.locate_entities_boundary(msh, 2, lambda x: np.full(x.shape[1], True))
+    bc = dolfinx.fem.dirichletbc(0.0, dolfinx.fem.locate_dofs_topological(space, 2, facets),
+                                 space)
+    u = dolfinx.fem.Function(space)
+    v, du = ufl.TestFunction(space), ufl.TrialFunction(space)
+    residual = (ufl.inner(ufl.grad(u), ufl.grad(v)) + 50.0 * u**3 * v - 100.0 * v) * ufl.dx
+    newton = NewtonSolver(residual, ufl.derivative(residual, u, du), u, max_iterations=1,
+                          factor_solver="cholmod")
+    newton.reuse_factor = False
+    newton.set_bcs([bc])
+    try:
+        with pytest.raises(NewtonFailure, match=r"SNES reason -5 after 1 iterations"):
+            newton.solve()
+    finally:
+        newton.destroy()

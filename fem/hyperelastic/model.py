@@ -23,7 +23,6 @@ import dolfinx.fem
 import numpy as np
 import ufl
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from fem import compat
 from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
@@ -265,8 +264,8 @@ class HyperelasticFEM(FEM):
         with vec.localForm() as local:
             local.set(0.0)
         petsc.assemble_vector(vec, self.newton._R)
-        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        vec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        vec.ghostUpdate(addv=compat.ADD, mode=compat.REVERSE)
+        vec.ghostUpdate(addv=compat.INSERT, mode=compat.FORWARD)
         with vec.localForm() as local:
             values = local.array_r[self._top[1][0]].copy()
         return -values

@@ -49,7 +49,6 @@ import dolfinx.mesh
 import numpy as np
 import ufl
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from fem import compat
 from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
@@ -291,7 +290,7 @@ class ContactFEM(FEM):
                          metadata=nodal_rule(degree))
         # each top node's share of the area (mm^2): nodal force / weight = pressure
         weights = compat.petsc.assemble_vector(dolfinx.fem.form(ufl.TestFunction(scalar) * ds))
-        weights.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        weights.ghostUpdate(addv=compat.ADD, mode=compat.REVERSE)
         self._nodal_area = dolfinx.fem.Function(scalar)
         self._nodal_area.x.array[: len(weights.array_r)] = weights.array_r
         self._nodal_area.x.scatter_forward()

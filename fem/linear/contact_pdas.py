@@ -85,7 +85,7 @@ class ActiveSetSolver:
         self.set_normals(normal)  # also: no factorisation in hand
         self.k = float(spring_n_per_mm)
         self.A = stiffness.duplicate(copy=True)
-        self.A.setOption(PETSc.Mat.Option.SPD, True)
+        self.A.setOption(compat.MAT_SPD, True)
         self.u = dolfinx.fem.Function(space)
         self._x = self.A.createVecRight()
         self._b = self.A.createVecLeft()
@@ -107,13 +107,13 @@ class ActiveSetSolver:
         """Numeric factorisation of ``K + sum_{active} k n n^T`` (owned rows only)."""
         if self._factored is not None and not self._changed(active, self._factored):
             return  # the same set: the factorisation in hand
-        self.K.copy(self.A, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        self.K.copy(self.A, structure=compat.MAT_SAME_NONZERO_PATTERN)
         idx = np.flatnonzero(active & self.owned)
         for i in idx:
             g = 3 * (self.first + int(self.blocks[i])) + np.arange(3, dtype=np.int32)
             m = self.nodal_n[i]
             block = np.diag(self._free[i].astype(float)) if self.bonded else np.outer(m, m)
-            self.A.setValues(g, g, self.k * block, addv=PETSc.InsertMode.ADD_VALUES)
+            self.A.setValues(g, g, self.k * block, addv=compat.ADD_VALUES)
         self.A.assemble()
         if self._ksp is None:
             ksp = PETSc.KSP().create(self.comm)
@@ -149,7 +149,7 @@ class ActiveSetSolver:
         idx = np.flatnonzero(active & self.owned)
         rows = (3 * (self.first + self.blocks[idx, None]) + np.arange(3)).ravel()
         values = (self.k * target[idx] * self._free[idx]).ravel()
-        self._b.setValues(rows.astype(np.int32), values, addv=PETSc.InsertMode.ADD_VALUES)
+        self._b.setValues(rows.astype(np.int32), values, addv=compat.ADD_VALUES)
         self._b.assemble()
         self._ksp.solve(self._b, self._x)
         if self._ksp.getConvergedReason() < 0:

@@ -211,10 +211,10 @@ class FEM:
         self.A = petsc.assemble_matrix(self._a, bcs=self.bcs)
         self.A.assemble()
         if self.element != "TH":
-            self.A.setOption(PETSc.Mat.Option.SPD, True)
+            self.A.setOption(compat.MAT_SPD, True)
         b = petsc.assemble_vector(self._L)
         petsc.apply_lifting(b, [self._a], bcs=[self.bcs])
-        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        b.ghostUpdate(addv=compat.ADD, mode=compat.REVERSE)
         petsc.set_bc(b, self.bcs)
         self.b = b
 

@@ -261,7 +261,7 @@ def _bottom_clamped_matrix(volume: Volume, degree: int):
         bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), sym_dofs, sub))
     A = compat.petsc.assemble_matrix(a, bcs=bcs)
     A.assemble()
-    A.setOption(PETSc.Mat.Option.SPD, True)
+    A.setOption(compat.MAT_SPD, True)
     return space, A
 
 

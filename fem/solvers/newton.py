@@ -244,7 +244,7 @@ class NewtonSolver:
     # -- callbacks ------------------------------------------------------------------------
 
     def _set_state(self, x):
-        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        x.ghostUpdate(addv=compat.INSERT, mode=compat.FORWARD)
         x.copy(compat.petsc_vec(self.u))
         self.u.x.scatter_forward()
 
@@ -256,7 +256,7 @@ class NewtonSolver:
         petsc.assemble_vector(b, self._R)
         # positional: the scale is `scale` in dolfinx 0.5.2 and `alpha` in 0.9.0
         petsc.apply_lifting(b, [self._J], [self.bcs], [x], -1.0)
-        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        b.ghostUpdate(addv=compat.ADD, mode=compat.REVERSE)
         reaction = b.array_r[self.constrained]
         self._reaction_norm = float(np.sqrt(self.comm.allreduce(float(reaction @ reaction),
                                                                 op=MPI.SUM)))
@@ -306,7 +306,7 @@ class NewtonSolver:
             self._changes = 0
             if self._p_filled:
                 if A.getType() == P.getType():
-                    A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                    A.copy(P, structure=compat.MAT_SAME_NONZERO_PATTERN)
                 else:  # BAIJ -> AIJ, values into P's own pattern (same object, kept factor)
                     A.convert(P.getType(), P)
             else:  # first time: assembled (an unfilled matrix has no pattern to copy into)
@@ -327,11 +327,11 @@ class NewtonSolver:
         fnorm = norms[2]
         self._norms.append(fnorm)
         if not np.isfinite(fnorm):
-            return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
+            return compat.SNES_DIVERGED_FNORM_NAN
         if its > 0 and fnorm <= self._goal():
-            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
+            return compat.SNES_CONVERGED_FNORM_ABS
         if its >= snes.getTolerances()[3]:
-            return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
+            return compat.SNES_DIVERGED_MAX_IT
         return None
 
     # -- use ------------------------------------------------------------------------------
@@ -500,8 +500,7 @@ class NewtonSolver:
         self._set_state(self.x)
         if reason <= 0:
             self._factor_failed = (self.factor_solver == "cholmod" and self.snes.getKSP()
-                                   .getConvergedReason() == PETSc.KSP.ConvergedReason
-                                   .DIVERGED_PC_FAILED)
+                                   .getConvergedReason() == compat.KSP_DIVERGED_PC_FAILED)
             raise NewtonFailure(f"SNES reason {reason} after {its} iterations"
                                 + self._linear_failure(reason))
         rel = self.relative_residual()
@@ -511,7 +510,7 @@ class NewtonSolver:
 
     def _linear_failure(self, reason) -> str:
         """What the linear solver said when SNES stopped on it (reason -3), else ''."""
-        if reason != PETSc.SNES.ConvergedReason.DIVERGED_LINEAR_SOLVE:
+        if reason != compat.SNES_DIVERGED_LINEAR_SOLVE:
             return ""
         ksp = self.snes.getKSP()
         text = f", KSP reason {ksp.getConvergedReason()}"
