@@ -7,7 +7,7 @@ of its range: when its compression outside the footprint's rim layer,
 line on stderr with the figure that decided. ``auto`` is the default (issue 13).
 
 Where the neo-Hookean model cannot press the scene (:func:`linear_only`: a turned or
-tilted probe, ``FEM.Patch "contact"``, ``FEM.Element`` P1/P2 with ``nu >= 0.499``) or its
+tilted probe, ``FEM.Patch "contact"``, ``FEM.Element`` P1, P2 with ``nu >= 0.499``) or its
 load path stops short of the depth, ``auto`` keeps the linear solution and, when that is
 out of its range, says so in one stderr line naming why (the frame's ``fem_model`` is
 ``linear``). An explicit ``"neo-hookean"`` is refused for such scenes instead.
@@ -88,8 +88,12 @@ def hyperelastic_class(phantom, element=None):
     Raises
     ------
     phantoms.SceneError
-        ``FEM.Element`` ``"P2"`` (or ``"P1"``) with ``nu >= 0.499``.
+        ``FEM.Element`` ``"P1"`` (the neo-Hookean model is P2 or Taylor-Hood), or ``"P2"``
+        with ``nu >= 0.499``.
     """
+    if element not in (None, "P2", "TH"):
+        raise SceneError(f"the neo-Hookean model uses P2 displacement (or TH), not {element}; "
+                         'remove FEM.Element or set it to "P2" or "TH"', "FEM.Element")
     nu_name, nu = max(((name, nu) for name, _, nu in phantom.materials()), key=lambda m: m[1])
     if element == "TH" or (element is None and nu >= MAX_NU):
         return MixedHyperelasticFEM

@@ -118,3 +118,44 @@ def test_auto_with_the_contact_patch_keeps_linear_and_says_why(capsys):
     assert err.count("FEM.Model auto") == 1
     assert ('but FEM.Patch "contact" is solved with the linear model only: keeping the linear '
             "model") in err
+
+
+@pytest.mark.filterwarnings("ignore:element P1 locks")  # nu 0.45: said by fem.linear.model
+def test_auto_with_element_p1_keeps_linear_and_says_why(capsys):
+    # issue 24, defect 1: FEM.Element "P1" under auto solved linear, then the switch built the
+    # neo-Hookean model and died ("the neo-Hookean model uses P2"). The neo-Hookean model is
+    # P2 or Taylor-Hood, so auto keeps the P1 solution (bit-identical to "linear") and says
+    # why; P1's compression at 1 mm, measured 0.279 (> 0.07: the line is printed)
+    auto = fem.solve(ph.parse_scene(small(1.0, Element="P1")), comm=COMM)
+    err = capsys.readouterr().err
+    linear = fem.solve(ph.parse_scene(small(1.0, Element="P1", Model="linear")), comm=COMM)
+    assert getattr(auto, "fem_model", "linear") == "linear"
+    assert 1.0 - auto.min_jacobian == pytest.approx(0.279, abs=2e-3)
+    assert np.array_equal(auto.displacement_at(POINTS), linear.displacement_at(POINTS))
+    assert err.count("FEM.Model auto") == 1
+    assert "0.279 > 0.07 at 1 mm, but" in err and "P1" in err and "keeping the linear model" in err
+
+
+def test_label_volume_under_the_neo_hookean_model(tmp_path):
+    # issue 24, defect 2: a labelled Volume under auto died in the neo-Hookean model's nu check
+    # ('LabelVolume' has no poisson_ratio). One label (E 50 kPa, nu 0.45) filling the small
+    # block is the homogeneous small scene: auto at 1 mm switches (compression 0.207) and
+    # the neo-Hookean solution is the homogeneous one to round-off (every cell takes the
+    # label's material by the majority rule; no interface inside the block)
+    np.save(tmp_path / "one.npy", np.ones((20, 12, 20), np.uint8))  # 0.5 mm voxels
+    data = small(1.0)
+    data["Grid"]["WeightingObject"]["GeomObj"] = [{
+        "Type": "Volume", "Name": "vol", "File": str(tmp_path / "one.npy"),
+        "Spacing": {"x": 0.5, "y": 0.5, "z": 0.5},
+        "Labels": {"1": {"Name": "tissue", "Value": 1, "E": 50, "nu": 0.45}}}]
+    labelled = fem.solve(ph.parse_scene(data), comm=COMM)
+    plain = fem.solve(ph.parse_scene(small(1.0)), comm=COMM)
+    assert labelled.fem_model == plain.fem_model == "neo-hookean"
+    np.testing.assert_allclose(labelled.displacement_at(POINTS), plain.displacement_at(POINTS),
+                               rtol=0, atol=1e-9)
+    assert labelled.reaction_force_n == pytest.approx(plain.reaction_force_n, rel=1e-9)
+    # a label the displacement-only element locks on is refused naming the label's nu
+    data["Grid"]["WeightingObject"]["GeomObj"][0]["Labels"]["1"]["nu"] = 0.4995
+    data["FEM"]["Element"] = "P2"
+    with pytest.raises(ph.SceneError, match=r"vol\.Labels\.1 \(tissue\)\.nu"):
+        fem.solve(ph.parse_scene(data), model="neo-hookean", comm=COMM)

@@ -580,12 +580,14 @@ class HyperelasticFEM(FEM):
 
 
 def _check_nu(volume: Volume) -> None:
-    phantom = volume.phantom
-    items = [(o.name or f"GeomObj[{i}]", o) for i, o in enumerate(phantom.objects)]
-    items.append(("Background", phantom.background))
-    for name, obj in items:
-        if obj.poisson_ratio >= MAX_NU:
+    """Refuse a material the displacement-only element locks on.
+
+    Every object, label of a labelled ``Volume`` and the background
+    (:meth:`phantoms.phantom.Phantom.materials`).
+    """
+    for name, _, nu in volume.phantom.materials():
+        if nu >= MAX_NU:
             raise SceneError(
                 f"the neo-Hookean model (P2 displacement) needs nu < {MAX_NU}, got "
-                f"{obj.poisson_ratio}; use the mixed u-p model (FEM.Element \"TH\", chosen "
+                f"{nu}; use the mixed u-p model (FEM.Element \"TH\", chosen "
                 "by FEM.Model neo-hookean for nu >= 0.499) or a smaller nu", f"{name}.nu")
