@@ -18,7 +18,7 @@ from phantoms import celldim, volume_scene
 from phantoms.errors import SceneError, SceneWarning
 from phantoms.phantom import Background, GeomObject, Phantom
 from phantoms.pose import scene_default_footprint
-from phantoms.probes import check_zone_fits, read_beam_keys
+from phantoms.probes import check_tgc, check_zone_fits, read_beam_keys
 from phantoms.reader import Section
 from phantoms.scene import (
     CONTACTS,
@@ -345,7 +345,11 @@ def _imaging(sec: Section | None) -> ImagingSettings:
         na = px.number("Axial", na, integer=True, minimum=1)
         px.warn_unknown()
     att = sec.number("Attenuation", d.attenuation_db_cm_mhz, unit="dB/(cm MHz)", minimum=0.0)
-    tgc = sec.boolean("TGC", d.tgc)
+    tgc = sec.raw("TGC", required=False)
+    try:
+        tgc = d.tgc if tgc is None else check_tgc(tgc)
+    except ValueError as exc:
+        raise sec.error("TGC", str(exc)) from None
     settings = read_beam_keys(sec, ImagingSettings(f0, bw, c, lat, elev, fnl, fne, dr, nl, na,
                                                    att, tgc))
     sec.warn_unknown()

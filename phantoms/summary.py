@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from phantoms.pose import describe
+from phantoms.probes import focal_zones
 from phantoms.scene import AUTO_MAX_COMPRESSION, Scene
 from phantoms.volume_summary import dicom_lines, volume_lines
 
@@ -94,7 +95,8 @@ def summary(scene: Scene) -> str:
         f"DR {im.dynamic_range_db:g} dB, {im.pixels_lateral} x {im.pixels_axial} px"
     )
     if im.probe is not None:
-        focus = "mid-zone" if im.transmit_focus_mm is None else f"{im.transmit_focus_mm:g} mm"
+        foci = focal_zones(im)
+        focus = "mid-zone" if foci is None else f"{', '.join(f'{f:g}' for f in foci)} mm"
         tx = (f"focused at {focus} (F# {im.f_number_transmit:g})" if im.transmits == "focused"
               else f"{im.transmits} plane wave(s) within +-{im.plane_wave_angle_deg:g} deg")
         lines.append(

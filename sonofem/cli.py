@@ -393,6 +393,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=1, help="timed repeats per configuration")
     p.add_argument("--lenient", action="store_true", help=lenient_help)
     p.set_defaults(func=_cmd_bench)
+
+    from sonofem.live.command import add_parser as add_live  # no web import until it runs
+
+    add_live(sub)
     return parser
 
 
