@@ -10,7 +10,13 @@ Never imports dolfinx, ``fem`` or ``scatterers``.
 """
 
 from imaging import metrics
-from imaging.bmode import EmptyImageWarning, Image, attenuation_gain, simulate_bmode
+from imaging.bmode import (
+    EmptyImageWarning,
+    Image,
+    attenuation_gain,
+    remap_bmode,
+    simulate_bmode,
+)
 from imaging.io import save_hdf5, save_png
 from imaging.model import provenance, simulate_image
 from imaging.psf import PSF, psf_from_settings, validate_settings
@@ -23,6 +29,7 @@ __all__ = [
     "metrics",
     "provenance",
     "psf_from_settings",
+    "remap_bmode",
     "save_hdf5",
     "save_png",
     "simulate_bmode",

@@ -77,6 +77,11 @@ class Image:
         I/Q signal (the analytic signal without the carrier) on the RF grid:
         ``rf = Re(iq exp(i k z))`` (``k = psf.wavenumber_rad_mm``, ``z = rf_depth_mm``)
         and ``envelope = |iq|``.
+    display_envelope : (pixels_axial, pixels_lateral) ndarray of float, or None
+        ``envelope`` resampled at the display pixels (what ``bmode_db`` compresses).
+    tgc_gain_db : (n_depth_rf,) ndarray of float, or None
+        The time-gain compensation applied at each RF depth, dB (:mod:`imaging.tgc`;
+        ``None``: none). ``rf``, ``envelope``, ``iq`` and ``bmode_db`` include it.
     """
 
     rf: np.ndarray
@@ -90,6 +95,28 @@ class Image:
     psf: PSF
     n_scatterers: int
     iq: np.ndarray | None = None
+    display_envelope: np.ndarray | None = None
+    tgc_gain_db: np.ndarray | None = None
+
+    def bmode(self, gain_db: float = 0.0, dynamic_range_db: float | None = None) -> np.ndarray:
+        """The display image re-mapped with a gain and a dynamic range (the live view's knobs).
+
+        Parameters
+        ----------
+        gain_db : float, dB
+            Added to every pixel before clipping (positive: brighter).
+        dynamic_range_db : float, dB, optional
+            Displayed range (default ``settings.dynamic_range_db``).
+
+        Returns
+        -------
+        (pixels_axial, pixels_lateral) ndarray of float
+            :func:`remap_bmode` of ``display_envelope`` against the envelope maximum;
+            ``gain_db = 0`` and the default range give ``bmode_db``.
+        """
+        dr = self.settings.dynamic_range_db if dynamic_range_db is None else dynamic_range_db
+        return remap_bmode(self.display_envelope, float(self.envelope.max()), gain_db=gain_db,
+                           dynamic_range_db=dr)
 
     @property
     def rf_spacing_mm(self) -> tuple[float, float]:
@@ -271,7 +298,7 @@ def _convolve(scatterer_map, psf, depth_axis, lateral_axis):
 
 
 def _baseband(positions, amplitudes, psf, settings, depth_axis, lateral_axis):
-    """Baseband (IQ) image ``sum_k c_k g(x - x_k, z - z_k)`` on the RF grid, TGC applied.
+    """Baseband (IQ) image ``sum_k c_k g(x - x_k, z - z_k)`` on the RF grid (before TGC).
 
     Returns it, shape ``(depth_axis.n, lateral_axis.n)`` complex, and the number of
     contributing scatterers (0: an all-zero image).
@@ -287,8 +314,6 @@ def _baseband(positions, amplitudes, psf, settings, depth_axis, lateral_axis):
         out = signal.fftconvolve(scatterer_map, kz[:, None], mode="same", axes=0)
         pz, px = depth_axis.pad, lateral_axis.pad
         baseband = out[pz:pz + depth_axis.n, px:px + lateral_axis.n]
-    if settings.tgc and settings.attenuation_db_cm_mhz > 0:
-        baseband /= attenuation_gain(depth_axis.samples_mm, settings)[:, None]
     return baseband, n_used
 
 
@@ -308,6 +333,41 @@ def log_compress(envelope, envelope_max: float, dynamic_range_db: float) -> np.n
     floor = envelope_max * 10.0 ** (-dynamic_range_db / 20.0)
     db = 20.0 * np.log10(np.maximum(envelope, floor) / envelope_max)
     return np.clip(db, -dynamic_range_db, 0.0)
+
+
+def remap_bmode(envelope, envelope_max: float, *, gain_db: float = 0.0,
+                dynamic_range_db: float = 50.0) -> np.ndarray:
+    """Envelope to B-mode with a display gain and dynamic range (the live view's knobs).
+
+    Parameters
+    ----------
+    envelope : (...) array_like of float
+        Envelope (e.g. ``Image.display_envelope``).
+    envelope_max : float
+        Reference amplitude (0 dB before the gain), e.g. ``Image.envelope.max()``.
+    gain_db : float, dB
+        Display gain added before clipping (positive: brighter; a finite number).
+    dynamic_range_db : float, dB
+        Displayed range, > 0.
+
+    Returns
+    -------
+    (...) ndarray of float
+        ``20 log10(A / A_max) + gain`` clipped to ``[-DR, 0]`` dB (all ``-DR`` when
+        ``A_max`` is 0); ``gain_db = 0`` is :func:`log_compress`.
+
+    Raises
+    ------
+    ValueError
+        A non-finite gain or a dynamic range <= 0.
+    """
+    if not np.isfinite(gain_db):
+        raise ValueError(f"gain_db must be a finite number of dB, got {gain_db!r}")
+    if not (np.isfinite(dynamic_range_db) and dynamic_range_db > 0):
+        raise ValueError(f"dynamic_range_db must be > 0 dB, got {dynamic_range_db!r}")
+    if gain_db == 0.0:
+        return log_compress(envelope, envelope_max, dynamic_range_db)
+    return log_compress(envelope, envelope_max * 10.0 ** (-gain_db / 20.0), dynamic_range_db)
 
 
 def _resample(envelope, depth_axis, lateral_axis, depth_mm, lateral_mm):
@@ -382,8 +442,8 @@ def simulate_bmode(
 
 
 def image_from_baseband(baseband, depth_axis, lateral_axis, width_mm, depth_mm, settings, psf,
-                        n_used) -> Image:
-    """Envelope, RF, display resampling and log compression of a baseband image.
+                        n_used, *, attenuation_modelled: bool = True) -> Image:
+    """TGC, envelope, RF, display resampling and log compression of a baseband image.
 
     The one path from an I/Q image on the RF grid to an :class:`Image`, shared by
     the convolution model and the SIMUS backend (:mod:`imaging.simus`).
@@ -400,12 +460,19 @@ def image_from_baseband(baseband, depth_axis, lateral_axis, width_mm, depth_mm, 
     psf : imaging.PSF
     n_used : int
         Scatterers that contributed.
+    attenuation_modelled : bool
+        Whether ``baseband`` carries ``settings.attenuation_db_cm_mhz`` (``TGC: true``
+        undoes it; the SIMUS backend models none).
 
     Returns
     -------
     Image
     """
+    from imaging import tgc
+
     rf_depth = depth_axis.samples_mm
+    baseband, gain = tgc.apply(baseband, rf_depth, settings,
+                               attenuation_modelled=attenuation_modelled)
     envelope = np.abs(baseband)
     carrier = np.exp(1j * psf.wavenumber_rad_mm * rf_depth)
     rf = (baseband * carrier[:, None]).real
@@ -424,4 +491,6 @@ def image_from_baseband(baseband, depth_axis, lateral_axis, width_mm, depth_mm, 
         psf=psf,
         n_scatterers=n_used,
         iq=_frozen(np.array(baseband)),  # a copy: the caller keeps its own array
+        display_envelope=_frozen(display),
+        tgc_gain_db=None if gain is None else _frozen(gain),
     )

@@ -10,6 +10,7 @@ import numpy as np
 
 from imaging.beam import FWHM_PER_SIGMA
 from imaging.bmode import Image, simulate_bmode
+from imaging.tgc import describe as describe_tgc
 from phantoms.scene import ImagingSettings
 
 
@@ -53,12 +54,15 @@ def provenance(image: Image) -> tuple[dict, dict]:
     -------
     attrs : dict of str to scalar or str
         ``imaging_model``, ``probe`` (``"none"`` without one), ``transmit_focus_mm``
-        (NaN for plane waves or no probe), ``f_number_receive``, ``transmits``.
+        (NaN for plane waves or no probe; an array of depths for focal zones),
+        ``f_number_receive``, ``transmits``, ``tgc`` (:func:`imaging.tgc.describe`:
+        ``"false"``, ``"true"``, ``"auto"``, ``"2 dB/cm"`` or the JSON points).
     datasets : dict of str to ndarray
         ``psf/depth_mm`` (the display depths) and ``psf/fwhm_lateral_mm``,
         ``psf/fwhm_elevation_mm``, ``psf/fwhm_axial_mm`` at those depths: the
         convolution model's PSF widths (for ``"simus"``: the convolution model's
-        prediction for the same probe, for comparison).
+        prediction for the same probe, for comparison); with a TGC gain,
+        ``tgc/gain_db`` at the RF depths (``rf_depth_mm``).
     """
     s = image.settings
     beam = image.psf.beam
@@ -70,13 +74,16 @@ def provenance(image: Image) -> tuple[dict, dict]:
     else:
         sx, sy, _ = beam.at(depth)
         lateral, elevation = FWHM_PER_SIGMA * sx, FWHM_PER_SIGMA * sy
-        focus = float("nan") if beam.transmit_focus_mm is None else beam.transmit_focus_mm
+        focus = beam.transmit_focus_mm
+        focus = (float("nan") if focus is None else
+                 np.asarray(focus, dtype=float) if isinstance(focus, tuple) else focus)
     attrs = {
         "imaging_model": s.model,
         "probe": s.probe or "none",
         "transmit_focus_mm": focus,
         "f_number_receive": s.f_number_receive,
         "transmits": str(s.transmits),
+        "tgc": describe_tgc(s.tgc),
     }
     datasets = {
         "psf/depth_mm": depth,
@@ -84,4 +91,6 @@ def provenance(image: Image) -> tuple[dict, dict]:
         "psf/fwhm_elevation_mm": elevation,
         "psf/fwhm_axial_mm": np.full(depth.shape, image.psf.fwhm_axial_mm),
     }
+    if image.tgc_gain_db is not None:
+        datasets["tgc/gain_db"] = np.asarray(image.tgc_gain_db, dtype=float)
     return attrs, datasets

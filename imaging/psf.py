@@ -60,6 +60,8 @@ _SCENE_KEYS = {
     "transmits": "Imaging.Transmits",
     "plane_wave_angle_deg": "Imaging.PlaneWaveAngle",
     "probe": "Imaging.Probe",
+    "line_pitch_mm": "Imaging.LinePitch",
+    "columns_per_line": "Imaging.ColumnsPerLine",
 }
 
 
@@ -160,7 +162,8 @@ def validate_settings(settings: ImagingSettings) -> None:
     phantoms.SceneError
         (a ``ValueError``) for a non-positive frequency, speed of sound, beam width,
         F-number or dynamic range, a bandwidth outside (0, 2), a pixel count < 1,
-        a negative attenuation, or a non-boolean TGC.
+        a negative attenuation, a TGC not of a form :func:`phantoms.probes.check_tgc`
+        reads, or foci not in (0, 200] mm and increasing.
     """
     if not isinstance(settings, ImagingSettings):
         raise TypeError(f"settings must be a phantoms.ImagingSettings, got {type(settings)}")
@@ -194,23 +197,32 @@ def validate_settings(settings: ImagingSettings) -> None:
             "(soft tissue: about 0.5)",
             field=_SCENE_KEYS["attenuation_db_cm_mhz"],
         )
-    if not isinstance(settings.tgc, bool | np.bool_):
-        raise SceneError(f"tgc must be true or false, got {settings.tgc!r}",
-                         field=_SCENE_KEYS["tgc"])
+    from phantoms.probes import check_tgc
+
+    try:
+        check_tgc(settings.tgc)
+    except ValueError as exc:
+        raise SceneError(f"tgc {exc}", field=_SCENE_KEYS["tgc"]) from None
     _validate_array(settings)
 
 
 def _validate_array(settings: ImagingSettings) -> None:
     """The probe, focus, F-number, model and transmit settings."""
-    from phantoms.probes import MAX_TRANSMIT_FOCUS_MM, MODELS
+    from phantoms.probes import MODELS, check_focal_zones
 
     _check_positive(settings, "f_number_transmit")
     _check_positive(settings, "f_number_receive")
-    focus = settings.transmit_focus_mm
-    if focus is not None and not (isinstance(focus, numbers.Real)
-                                  and 0.0 < focus <= MAX_TRANSMIT_FOCUS_MM):
-        raise SceneError(f"transmit_focus_mm must lie in (0, {MAX_TRANSMIT_FOCUS_MM:g}] mm, "
-                         f"got {focus!r}", field=_SCENE_KEYS["transmit_focus_mm"])
+    try:
+        check_focal_zones(settings.transmit_focus_mm)
+    except ValueError as exc:
+        raise SceneError(f"transmit_focus_mm: {exc}",
+                         field=_SCENE_KEYS["transmit_focus_mm"]) from None
+    if settings.line_pitch_mm is not None:
+        _check_positive(settings, "line_pitch_mm", " mm (or None: the image's pixel step)")
+    n = settings.columns_per_line
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise SceneError(f"columns_per_line must be an integer >= 1, got {n!r}",
+                         field=_SCENE_KEYS["columns_per_line"])
     if settings.model not in MODELS:
         raise SceneError(f"model must be one of {MODELS}, got {settings.model!r}",
                          field=_SCENE_KEYS["model"])
@@ -282,9 +294,20 @@ def psf_from_settings(settings: ImagingSettings, depth_mm: float | None = None) 
 
 
 def settings_attributes(settings: ImagingSettings) -> dict[str, float | int | bool | str]:
-    """Return ``settings`` as a flat dict of scalars (``None`` becomes ``"auto"``)."""
+    """Return ``settings`` as a flat dict of scalars or 1-D arrays.
+
+    ``None`` becomes ``"auto"``; a ``tgc`` other than true/false a string
+    (:func:`imaging.tgc.describe`);
+    several focal zones a 1-D array of depths, mm.
+    """
+    from imaging.tgc import describe
+
     out = {}
     for f in fields(settings):
         value = getattr(settings, f.name)
+        if f.name == "tgc" and not isinstance(value, bool):
+            value = describe(value)
+        elif isinstance(value, tuple):
+            value = np.asarray(value, dtype=float)
         out[f.name] = "auto" if value is None else value
     return out

@@ -132,12 +132,133 @@ MODELS = ("convolution", "simus")
 MAX_TRANSMIT_FOCUS_MM = 200.0
 
 
+#: Largest |TGC slope| accepted, dB/cm; largest |gain| of a TGC point, dB.
+MAX_TGC_SLOPE_DB_CM = 40.0
+MAX_TGC_GAIN_DB = 120.0
+
+#: Most transmit focal zones accepted.
+MAX_FOCAL_ZONES = 8
+
+_TGC_FORMS = ('true, false, "auto", a slope in dB/cm (a number) or a list of '
+              "[depth mm, gain dB] points")
+
+
+def _real(value) -> bool:
+    import numbers
+
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def check_tgc(value):
+    """The canonical form of an ``Imaging.TGC`` value, or ``ValueError`` saying what is wrong.
+
+    Parameters
+    ----------
+    value : bool, number, str or sequence of (depth_mm, gain_db) pairs
+        As read from JSON (or given in :class:`phantoms.ImagingSettings`).
+
+    Returns
+    -------
+    bool, float, str or tuple of (float, float)
+        ``True``/``False``; a float slope (dB/cm); ``"auto"``; a tuple of
+        ``(depth_mm, gain_db)`` pairs with strictly increasing depths >= 0.
+
+    Raises
+    ------
+    ValueError
+        A one-line message (without the field name).
+    """
+    import numpy as np
+
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, str):
+        if value == "auto":
+            return value
+        raise ValueError(f"must be {_TGC_FORMS}, got {value!r}")
+    if _real(value):
+        if abs(value) > MAX_TGC_SLOPE_DB_CM:
+            raise ValueError(f"a slope of {value:g} dB/cm is outside +-{MAX_TGC_SLOPE_DB_CM:g} "
+                             "dB/cm (soft tissue at 7.5 MHz loses about 7.5 dB/cm two-way)")
+        return float(value)
+    if isinstance(value, list | tuple) and value:
+        points = []
+        for i, point in enumerate(value):
+            if not (isinstance(point, list | tuple) and len(point) == 2
+                    and all(_real(v) for v in point)):
+                raise ValueError(f"point {i} must be [depth mm, gain dB] (two numbers), "
+                                 f"got {point!r}")
+            depth, gain = float(point[0]), float(point[1])
+            if depth < 0:
+                raise ValueError(f"point {i}: depth must be >= 0 mm, got {depth:g}")
+            if abs(gain) > MAX_TGC_GAIN_DB:
+                raise ValueError(f"point {i}: gain {gain:g} dB is outside "
+                                 f"+-{MAX_TGC_GAIN_DB:g} dB")
+            if points and depth <= points[-1][0]:
+                raise ValueError(f"point {i}: depths must increase, got {depth:g} mm after "
+                                 f"{points[-1][0]:g} mm")
+            points.append((depth, gain))
+        return tuple(points)
+    raise ValueError(f"must be {_TGC_FORMS}, got {value!r}")
+
+
+def check_focal_zones(value):
+    """The canonical form of an ``Imaging.TransmitFocus`` value, or ``ValueError``.
+
+    Parameters
+    ----------
+    value : None, number, or sequence of numbers (mm)
+
+    Returns
+    -------
+    None, float, or tuple of float
+        One focus as a float (a one-element list too); several as a tuple of
+        strictly increasing depths, each in (0, :data:`MAX_TRANSMIT_FOCUS_MM`] mm.
+
+    Raises
+    ------
+    ValueError
+        A one-line message (without the field name).
+    """
+    if value is None:
+        return None
+    single = _real(value)
+    foci = [value] if single else value
+    if not isinstance(foci, list | tuple) or not foci:
+        raise ValueError("must be a depth in mm or a list of increasing depths (focal zones), "
+                         f"got {value!r}; leave it out for a focus at mid-zone")
+    if len(foci) > MAX_FOCAL_ZONES:
+        raise ValueError(f"at most {MAX_FOCAL_ZONES} focal zones, got {len(foci)}")
+    out = []
+    for i, f in enumerate(foci):
+        if not _real(f) or not 0.0 < f <= MAX_TRANSMIT_FOCUS_MM:
+            which = "must" if single else f"focus {i} must"
+            raise ValueError(f"{which} lie in (0, {MAX_TRANSMIT_FOCUS_MM:g}] mm, got {f!r}; "
+                             "leave it out for a focus at mid-zone")
+        if out and f <= out[-1]:
+            raise ValueError(f"focal zones must be in increasing depth, got {f:g} mm after "
+                             f"{out[-1]:g} mm")
+        out.append(float(f))
+    return out[0] if len(out) == 1 else tuple(out)
+
+
+def focal_zones(settings) -> tuple[float, ...] | None:
+    """The transmit foci of ``settings`` as a tuple (``None``: mid-zone default)."""
+    f = settings.transmit_focus_mm
+    if f is None:
+        return None
+    return tuple(f) if isinstance(f, tuple | list) else (float(f),)
+
+
 def read_beam_keys(sec, settings):
     """Read the probe and beam keys of the scene's ``Imaging`` section.
 
     ``Probe`` fills the centre frequency and bandwidth (unless the section gives
-    them) and the array geometry; ``TransmitFocus`` (mm), ``FNumberTransmit``,
-    ``FNumberReceive``, ``Model``, ``Transmits`` and ``PlaneWaveAngle`` (degrees).
+    them) and the array geometry; ``TransmitFocus`` (mm, or a list: focal zones),
+    ``FNumberTransmit``, ``FNumberReceive``, ``Model``, ``Transmits``,
+    ``PlaneWaveAngle`` (degrees), and SIMUS's scan ``LinePitch`` (mm) and
+    ``ColumnsPerLine``.
 
     Parameters
     ----------
@@ -153,8 +274,9 @@ def read_beam_keys(sec, settings):
     Raises
     ------
     phantoms.SceneError
-        Unknown probe, focus outside (0, 200] mm, F-number <= 0, a bad model or
-        transmit count, ``"simus"`` without pymust installed.
+        Unknown probe, a focus outside (0, 200] mm or foci not increasing, F-number <= 0,
+        a bad model or transmit count, a line pitch <= 0 or columns per line < 1,
+        ``"simus"`` without pymust installed.
     """
     import dataclasses
     import importlib.util
@@ -182,10 +304,12 @@ def read_beam_keys(sec, settings):
             element_height_mm=probe.element_height_mm,
             elevation_focus_mm=probe.elevation_focus_mm,
         )
-    focus = sec.number("TransmitFocus", None, unit="mm")
-    if focus is not None and not 0.0 < focus <= MAX_TRANSMIT_FOCUS_MM:
-        raise sec.error("TransmitFocus", f"must lie in (0, {MAX_TRANSMIT_FOCUS_MM:g}] mm, "
-                        f"got {focus:g}; leave it out for a focus at mid-zone")
+    try:
+        focus = check_focal_zones(sec.raw("TransmitFocus", required=False))
+    except ValueError as exc:
+        raise sec.error("TransmitFocus", str(exc)) from None
+    pitch = sec.number("LinePitch", d.line_pitch_mm, unit="mm", positive=True)
+    columns = sec.number("ColumnsPerLine", d.columns_per_line, integer=True, minimum=1)
     fnt = sec.number("FNumberTransmit", d.f_number_transmit, positive=True)
     fnr = sec.number("FNumberReceive", d.f_number_receive, positive=True)
     model = sec.choice("Model", MODELS, d.model)
@@ -211,7 +335,8 @@ def read_beam_keys(sec, settings):
             raise sec.error("Model", '"simus" needs pymust, which is not installed: '
                             "pip install '.[simus]' (or make setup), or use \"convolution\"")
     changes.update(transmit_focus_mm=focus, f_number_transmit=fnt, f_number_receive=fnr,
-                   model=model, transmits=transmits, plane_wave_angle_deg=angle)
+                   model=model, transmits=transmits, plane_wave_angle_deg=angle,
+                   line_pitch_mm=pitch, columns_per_line=columns)
     return dataclasses.replace(d, **changes)
 
 

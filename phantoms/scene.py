@@ -162,8 +162,12 @@ class ImagingSettings:
         Display image size in pixels (thesis: 120 x 150 for 12 x 15 mm).
     attenuation_db_cm_mhz : float
         Attenuation in dB/(cm MHz); 0 disables it.
-    tgc : bool
-        Time-gain compensation (undo the attenuation on average).
+    tgc : bool, float, str or tuple of (float, float)
+        Time-gain compensation, applied to the envelope (:mod:`imaging.tgc`):
+        ``False`` none; ``True`` undo the modelled attenuation exactly; a number:
+        a slope in dB/cm of depth; ``"auto"``: per-depth normalisation of the
+        mean envelope (scanners' auto-gain); a tuple of ``(depth_mm, gain_db)``
+        points, interpolated linearly (constant beyond the ends).
     probe : str or None
         MUST probe name (``Imaging.Probe``, :mod:`phantoms.probes`); it set the
         frequency, bandwidth and the array fields below. ``None``: the fixed-width
@@ -173,8 +177,9 @@ class ImagingSettings:
     pitch_mm, element_width_mm, element_height_mm, elevation_focus_mm : float or None
         Array geometry in mm: element pitch and width, element height (elevation
         aperture) and elevation-lens focal depth.
-    transmit_focus_mm : float or None
-        Transmit focal depth in mm, in (0, 200]; ``None``: mid-zone.
+    transmit_focus_mm : float, tuple of float, or None
+        Transmit focal depth in mm, in (0, 200]; ``None``: mid-zone. A tuple of
+        increasing depths: focal zones, stitched at the midpoints between foci.
     f_number_transmit : float
         Transmit F-number: transmit aperture ``focus / F#`` (limited by the array).
     f_number_receive : float
@@ -187,6 +192,12 @@ class ImagingSettings:
         plane waves compounded (angles evenly in ``+-plane_wave_angle_deg``).
     plane_wave_angle_deg : float
         Largest plane-wave steering angle, degrees (``n`` > 1 only).
+    line_pitch_mm : float or None
+        SIMUS focused scan: distance between scan lines, mm; ``None``: the image's
+        lateral pixel step (``width / pixels_lateral``).
+    columns_per_line : int
+        SIMUS focused scan: RF columns beamformed per transmit (lateral RF step
+        ``line_pitch_mm / columns_per_line``).
     """
 
     centre_frequency_mhz: float = 7.5
@@ -200,19 +211,21 @@ class ImagingSettings:
     pixels_lateral: int = 120
     pixels_axial: int = 150
     attenuation_db_cm_mhz: float = 0.0
-    tgc: bool = False
+    tgc: bool | float | str | tuple[tuple[float, float], ...] = False
     probe: str | None = None
     elements: int | None = None
     pitch_mm: float | None = None
     element_width_mm: float | None = None
     element_height_mm: float | None = None
     elevation_focus_mm: float | None = None
-    transmit_focus_mm: float | None = None
+    transmit_focus_mm: float | tuple[float, ...] | None = None
     f_number_transmit: float = 2.0
     f_number_receive: float = 1.5
     model: str = "convolution"
     transmits: str | int = "focused"
     plane_wave_angle_deg: float = 10.0
+    line_pitch_mm: float | None = None
+    columns_per_line: int = 1
 
 
 @dataclass(frozen=True)
