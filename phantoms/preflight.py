@@ -160,6 +160,46 @@ def check_pose_model(scene: Scene) -> None:
             "FEM.Model")
 
 
+MAX_DEPTH_FRACTION = 0.9
+"""Depths at or beyond this fraction of the block height (``Grid.Dimension.y``) are refused
+before any mesh: the block is fixed on its bottom face, so the tissue under the probe would
+be squeezed to a tenth of its height (issue 25: a 20 mm block pushed 19.5 mm ran Newton for
+314 s before failing)."""
+DEEP_DEPTH_FRACTION = 0.4
+"""Depths beyond this fraction of the block height get a warning from :func:`depth_notes`:
+the bottom face's fixed condition shapes the solution there (the thesis pushed 4.5 mm into
+25 mm, 18 %)."""
+
+
+def depth_notes(scene: Scene, depths_mm=None) -> list[str]:
+    """One warning line per depth (mm) above :data:`DEEP_DEPTH_FRACTION` of the block height.
+
+    Parameters
+    ----------
+    scene : Scene
+    depths_mm : sequence of float, optional
+        Depths to be simulated (default: the scene's Indentation; a Force scene has none).
+
+    Returns
+    -------
+    list of str
+        Empty when every depth is shallow enough (or the scene does not deform).
+    """
+    if not scene.deforms:
+        return []
+    height = float(scene.grid.dimension_mm[1])
+    depths = [scene.indentation_mm] if depths_mm is None else list(depths_mm)
+    deep = [d for d in depths if d is not None and np.isfinite(d)
+            and DEEP_DEPTH_FRACTION * height < d < MAX_DEPTH_FRACTION * height]
+    if not deep:
+        return []
+    d = max(deep)
+    return [f"depth {d:g} mm is {100 * d / height:.0f} % of the {height:g} mm block height "
+            f"(above {100 * DEEP_DEPTH_FRACTION:.0f} %): the fixed bottom face shapes the "
+            "deformation and the neo-Hookean solve needs many load steps; a taller "
+            "Grid.Dimension.y keeps the tissue's own response (Indentation)"]
+
+
 def check(scene: Scene, *, deform: bool | None = None, depths_mm=None, frames: int = 1,
           allow_large: bool = False) -> SizeEstimate:
     """Raise :class:`SceneError` for anything the run would refuse later.
@@ -200,6 +240,15 @@ def check(scene: Scene, *, deform: bool | None = None, depths_mm=None, frames: i
                 raise SceneError(
                     f"depth {d:g} mm is not in [0, {height:g}) mm, the block height under the "
                     "probe; use a smaller Indentation or --depths", "Indentation")
+            if d is not None and d >= MAX_DEPTH_FRACTION * height:
+                raise SceneError(
+                    f"depth {d:g} mm is {100 * d / height:.1f} % of the {height:g} mm block "
+                    "height: the tissue under the probe cannot be squeezed to nothing (the "
+                    "elements between the probe and the fixed bottom face collapse, and no "
+                    f"model converges there); sonofem refuses depths >= "
+                    f"{100 * MAX_DEPTH_FRACTION:.0f} % ({MAX_DEPTH_FRACTION * height:g} mm): "
+                    "use a smaller Indentation or --depths, or a taller Grid.Dimension.y",
+                    "Indentation")
     size_estimate = estimate(scene, frames, deform)
     check_size(size_estimate, allow_large)
     return size_estimate

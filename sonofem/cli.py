@@ -62,6 +62,7 @@ def _cmd_validate(args) -> int:
     print(summary(scene))
     # what run would refuse (pose, footprint, depth, size), without mesh or solve
     size = preflight.check(scene, allow_large=args.allow_large)
+    _depth_warnings(scene)
     print(f"size       {size.text()}")
     print("scene is valid")
     if args.view:
@@ -82,6 +83,8 @@ def _cmd_run(args) -> int:
     _refuse_existing(args.output, args.overwrite)
     size = preflight.check(scene, deform=scene.deforms and not (
         args.no_deform and scene.indentation_mm is not None), allow_large=args.allow_large)
+    if not args.no_deform and rank == 0:
+        _depth_warnings(scene)
     deformation = None
     # --no-deform of a Force scene still solves once: the depth follows from the force
     if scene.deforms and (not args.no_deform or scene.indentation_mm is None):
@@ -185,6 +188,8 @@ def _cmd_sweep(args) -> int:
     else:
         size = preflight.check(scene, deform=not args.no_deform, depths_mm=depths,
                                frames=len(depths), allow_large=args.allow_large)
+        if not args.no_deform and rank == 0:
+            _depth_warnings(scene, depths)
         progress(f"sweep of {len(depths)} depths" + ("" if args.no_deform else " from one solve")
                  + f"; {size.text()}")
         frames = pipeline.sweep(scene, depths, deform=not args.no_deform, comm=comm,
@@ -236,6 +241,8 @@ def _cmd_elastography(args) -> int:
     _refuse_existing(args.output, args.overwrite)
     size = preflight.check(scene, deform=True, depths_mm=depths, frames=len(depths),
                            allow_large=args.allow_large)
+    if rank == 0:
+        _depth_warnings(scene, depths)
     progress(f"elastography sequence of {len(depths)} frames ({len(depths) - 1} pairs); "
              f"{size.text()}")
     seq = elastography.simulate_sequence(scene, depths, track=not args.no_track, comm=comm,
@@ -273,6 +280,14 @@ def _cmd_bench(args) -> int:
     print(text, end="")
     print(Path(args.output) / "pareto.png")
     return 0
+
+
+def _depth_warnings(scene, depths_mm=None) -> None:
+    """Print preflight's warning on a deep push (> 40 % of the block height) on stderr."""
+    from phantoms import preflight
+
+    for line in preflight.depth_notes(scene, depths_mm):
+        print(f"sonofem: warning: {line}", file=sys.stderr)
 
 
 def _refuse_existing(outdir, overwrite: bool) -> None:
