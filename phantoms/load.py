@@ -136,7 +136,7 @@ def parse_scene(data: dict, source: str = "<dict>", *, lenient: bool = False) ->
 
 
 def _grid(sec: Section) -> Grid:
-    dim = sec.vector("Dimension", positive=True)
+    dim = _whole_dimension(sec, sec.vector("Dimension", positive=True))
     cell = sec.number("CellDim", required=True, unit="mm", positive=True)
     for axis, d in zip("xyz", dim, strict=True):
         if not celldim.divides(d, cell):
@@ -147,12 +147,31 @@ def _grid(sec: Section) -> Grid:
                 f"{celldim.describe(celldim.suggestions(dim, cell))} mm",
             )
     spc = sec.number("SamplesPerCell", required=True, integer=True, minimum=1)
-    sampler = sec.choice("Sampler", SAMPLERS, "dart", hints=SAMPLER_HINTS)
+    # SCUS reads "Dart", "DART" and "dart" alike (docs/scus-scenes.md): any case here
+    sampler = sec.choice("Sampler", SAMPLERS, "dart", hints=SAMPLER_HINTS, ignore_case=True)
     seed = sec.number("FixedSeed", 19011998, integer=True, minimum=-1)
     if seed == -1:  # SCUS: time based; we fix it here so the summary can report it
         seed = int(time.time_ns() % (2**31))
     use_rot = sec.boolean("UseRot", True)
     return Grid(dim, cell, spc, sampler, seed, use_rot)
+
+
+def _whole_dimension(sec: Section, dim) -> tuple[float, float, float]:
+    """``Grid.Dimension`` truncated to whole mm, as SCUS reads it (with a warning)."""
+    whole = tuple(float(int(d)) for d in dim)
+    for axis, d, w in zip("xyz", dim, whole, strict=True):
+        if d != w:
+            warnings.warn(
+                f"{sec.source}: {sec.field('Dimension')}.{axis} = {d:g} mm is not a whole "
+                f"number: truncated to {w:g} mm, as SCUS reads it (it stores whole mm); write "
+                f"{w:g} or {w + 1:g}",
+                SceneWarning,
+                stacklevel=3,
+            )
+    if min(whole) < 1:
+        raise sec.error("Dimension", f"{dim} mm truncates to {whole} mm (SCUS reads whole "
+                        "mm): every dimension must be at least 1 mm")
+    return whole
 
 
 def _material(sec: Section, default: Background, fem: FemSettings):
@@ -258,6 +277,10 @@ def _zone(sec: Section, grid: Grid) -> AcquisitionZone:
     size = sec.vector("Dimension", ("Width", "Height", "Depth"), positive=True)
     pos = sec.vector("Position")
     rotations = _rotations(sec)
+    kind = sec.raw("Type", required=False)  # SCUS's example scenes: "Single"; SCUS ignores it
+    if kind is not None and (not isinstance(kind, str) or kind.lower() != "single"):
+        raise sec.error("Type", f"{kind!r} is not a zone type: the only one (SCUS's) is "
+                        '"Single", one acquisition zone; remove the key or write "Single"')
     sec.warn_unknown()
     (angle, axis), then = rotations[0], tuple(rotations[1:])
     zone = AcquisitionZone(size[0], size[1], size[2], pos, angle, axis, then)

@@ -166,8 +166,13 @@ class Section:
             raise self.error(key, f"must be true or false, got {_show(value)}")
         return value
 
-    def choice(self, key: str, choices, default=None, *, required: bool = False, hints=None):
-        """A string among ``choices``; ``hints`` maps known wrong values to advice."""
+    def choice(self, key: str, choices, default=None, *, required: bool = False, hints=None,
+               ignore_case: bool = False):
+        """A string among ``choices``; ``hints`` maps known wrong values to advice.
+
+        ``ignore_case``: ``"DART"`` is read as ``"dart"`` (the canonical spelling in
+        ``choices`` is returned), as SCUS reads its sampler names.
+        """
         value = self.raw(key, required)
         if value is None:
             return default
@@ -177,6 +182,8 @@ class Section:
         if value in choices:
             return value
         lower = {c.lower(): c for c in choices}
+        if ignore_case and value.lower() in lower:
+            return lower[value.lower()]
         extra = (hints or {}).get(value, "")
         if value.lower() in lower:
             extra = f' (did you mean "{lower[value.lower()]}"? names are case sensitive)'

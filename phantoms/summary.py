@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from phantoms.errors import SceneError
 from phantoms.pose import describe
 from phantoms.probes import focal_zones
 from phantoms.scene import AUTO_MAX_COMPRESSION, Scene
@@ -35,7 +36,10 @@ def _model_text(scene: Scene) -> str:
     model = scene.fem.model
     if model != "auto":
         return model
-    reason = linear_only(scene)
+    try:
+        reason = linear_only(scene)
+    except SceneError:  # a pose the FEM cannot push: fine for SCUS's job (no load)
+        return "auto (unused: this pose cannot be pushed; scatterers and --no-deform only)"
     if reason is not None:
         return f"auto (linear here: {reason})"
     return ("auto (linear, or neo-Hookean where the linear 1 - min det(I + grad u) outside the "

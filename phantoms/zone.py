@@ -131,8 +131,21 @@ class AcquisitionZone:
         local = np.asarray(probe_mm, float)[:, [2, 1, 0]]
         return local @ self.rotation.T + np.asarray(self.position_mm)
 
+    @property
+    def face_epsilon_mm(self) -> float:
+        """Points this close (mm) outside a face count as on it: ``0.5e-9 (1 + size)``.
+
+        ``size`` is the largest of ``|Position|``, Depth and Width. A point on a face
+        (a lattice point of SCUS's ``regular`` sampler on a cell face that is also a
+        zone face) is inside whatever the rounding of the rotation, as in SCUS.
+        """
+        scale = max(float(np.max(np.abs(self.position_mm))), self.depth_mm, self.width_mm)
+        return 0.5e-9 * (1.0 + scale)
+
     def contains(self, points_mm, margin_mm=0.0) -> np.ndarray:
         """(N,) bool: which world points lie in the zone grown by ``margin_mm``.
+
+        Faces included, to within :attr:`face_epsilon_mm`.
 
         Parameters
         ----------
@@ -142,7 +155,7 @@ class AcquisitionZone:
             Growth of the zone along (lateral, elevation, depth), both sides, mm.
         """
         p = self.world_to_probe(points_mm)
-        m = np.broadcast_to(np.asarray(margin_mm, float), (3,))
+        m = np.broadcast_to(np.asarray(margin_mm, float), (3,)) + self.face_epsilon_mm
         half = np.array([self.width_mm / 2, self.height_mm / 2])
         return (
             (np.abs(p[:, 0]) <= half[0] + m[0])

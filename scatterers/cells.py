@@ -141,7 +141,11 @@ def zone_contains(zone: AcquisitionZone, points_mm: np.ndarray) -> np.ndarray:
 
 
 def face_tolerance(zone: AcquisitionZone) -> float:
-    """Half width of the band around the zone's faces left to ``zone.contains``, mm."""
+    """Half width of the band around the zone's faces left to ``zone.contains``, mm.
+
+    Twice ``zone.face_epsilon_mm``, the slack ``zone.contains`` gives a face: the band
+    holds the shifted face with 5e-10 mm to spare on each side.
+    """
     scale = max(float(np.max(np.abs(zone.position_mm))), zone.depth_mm, zone.width_mm)
     return 1e-9 * (1.0 + scale)
 

@@ -92,7 +92,18 @@ def element_box_corners(zone: AcquisitionZone, n_boxes: int = N_ELEMENT_BOXES) -
     ``L(t) = a + (b - a) t``, ``a = -W/2 + W/(8n)``, ``b = W/2 + W/(2n)``
     (reference/scus.md). Corner order per box: (-0.75, -H/2, s), (-0.90, -H/2, s),
     (-0.90, +H/2, s), (-0.75, +H/2, s), then the same four with ``e``.
+
+    Computed as SCUS computes them, in single precision (:mod:`scatterers.scusfloat`:
+    the zone's quaternion from ``Angle`` and ``Axis``, each corner rotated by it and
+    moved by ``Position``), so the 6 significant digits written agree with SCUS's
+    header line for line. A zone with several rotations (a ``Rotation`` list, which
+    SCUS cannot express) is computed in double precision.
     """
+    if not zone.then:
+        from scatterers.scusfloat import element_box_corners_f32
+
+        return element_box_corners_f32(zone.width_mm, zone.height_mm, zone.position_mm,
+                                       zone.angle_deg, zone.axis, n_boxes)
     w, h = float(zone.width_mm), float(zone.height_mm)
     kerf, dec = w / (2 * n_boxes), w / (8 * n_boxes)
     a, b = -w / 2 + dec, w / 2 + kerf

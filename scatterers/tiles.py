@@ -14,7 +14,8 @@ it is bit-identical to what ``dart`` gave before issue 15.
 Differences from SCUS, by design: ``cascaded`` is scipy's Owen-scrambled Sobol
 sequence (not Paulin et al.'s cascaded Sobol) and, with UseRot, picks one of the
 same 24 cube rotations as the other samplers (SCUS: one of 7 dimension triples).
-``regular`` keeps SCUS's ``floor(S^(1/3))^3`` points and is never rotated.
+``regular`` is SCUS's lattice (``floor(S^(1/3))^3`` points at 0, 1/n, ..., (n-1)/n
+of each cell, :func:`regular_tile`) and is never rotated.
 """
 
 from __future__ import annotations
@@ -130,10 +131,18 @@ def relaxed_dart_tile(n_points: int, rng: np.random.Generator, batch: int = 32) 
 
 
 def regular_tile(samples_per_cell: int) -> np.ndarray:
-    """``floor(S^(1/3))^3`` lattice at the centres of a regular subdivision of the cell."""
-    n = int(np.floor(samples_per_cell ** (1 / 3) + 1e-9))
-    axis = (np.arange(n) + 0.5) / n
-    return np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    """SCUS's lattice: ``n^3`` points at ``0, 1/n, ..., (n-1)/n`` of the cell, x fastest.
+
+    ``n = int((S + 0.0001)^(1/3))`` and coordinate ``c / n`` computed as
+    ``c * (1 / n)``, as SCUS computes them (so ``S = 27`` puts the points at 0, 1/3
+    and 2/3 of each cell edge, on the cell's lower faces included); point ``i`` is
+    ``(i % n, (i // n) % n, i // n^2) / n``, SCUS's order. Fewer than S points when S
+    is not a cube.
+    """
+    n = int((samples_per_cell + 0.0001) ** (1.0 / 3.0))
+    i = np.arange(n**3)
+    counts = np.stack([i % n, (i // n) % n, i // (n * n)], axis=1)
+    return counts * (1.0 / n)
 
 
 @functools.lru_cache(maxsize=64)

@@ -81,7 +81,6 @@ BAD_CASES = [
         ["AcquisitionZone", "found 'Acquisition Zone'"],
     ),
     (lambda d: d["Grid"].__setitem__("Sampler", "DT"), ["Grid.Sampler", "DT", "dart"]),
-    (lambda d: d["Grid"].__setitem__("Sampler", "Dart"), ['did you mean "dart"']),
     (lambda d: d["Grid"].__setitem__("CellDim", 0), ["Grid.CellDim", "> 0"]),
     (lambda d: d["Grid"].__setitem__("CellDim", -1), ["Grid.CellDim", "> 0"]),
     (lambda d: d["Grid"].__setitem__("CellDim", 0.7), ["Grid.CellDim", "does not divide"]),

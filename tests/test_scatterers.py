@@ -109,8 +109,8 @@ def test_regular_is_never_rotated():
     grid = Grid((3.0, 3.0, 3.0), 1.0, 30, "regular", SEED, True)
     s = sc.extract(grid, AcquisitionZone(3, 3, 3, (1.5, 3.0, 1.5)))
     assert len(s) == 27 * 27
-    frac = np.round((s.positions_mm % 1.0) * 6, 9)  # lattice at (m + 0.5) / 3 = 1/6, 3/6, 5/6
-    np.testing.assert_array_equal(np.unique(frac), [1.0, 3.0, 5.0])
+    frac = np.round((s.positions_mm % 1.0) * 3, 9)  # SCUS's lattice at m / 3 = 0, 1/3, 2/3
+    np.testing.assert_array_equal(np.unique(frac), [0.0, 1.0, 2.0])
     assert np.all(s.sample_index < 27)
 
 
@@ -154,9 +154,9 @@ def expected_uniform_cd2(n: int, d: int = 3) -> float:
 
 
 def lattice_l2star2(n_side: int, d: int = 3) -> float:
-    # Warnock's formula for the squared L2-star discrepancy; the midpoint lattice is a
-    # product set, so both sums factor over the axes (analytic).
-    a = (np.arange(n_side) + 0.5) / n_side
+    # Warnock's formula for the squared L2-star discrepancy; SCUS's lattice (0, 1/n, ...,
+    # (n-1)/n on each axis) is a product set, so both sums factor over the axes (analytic).
+    a = np.arange(n_side) / n_side
     s1 = np.sum(1 - a**2)
     s2 = np.sum(1 - np.maximum.outer(a, a))
     n = n_side**d
@@ -269,16 +269,19 @@ def test_extraction_equals_brute_force(cell_mm, sampler, use_rot):
 
 
 def test_scatterers_on_the_zone_faces_are_decided_like_zone_contains():
-    # Regular 2^3 lattice at 0.25 / 0.75 of each cell and zones whose six faces pass
+    # SCUS's regular 2^3 lattice at 0 / 0.5 of each cell and zones whose six faces pass
     # through lattice planes: boundary points are decided exactly as zone.contains does.
     grid = Grid((6.0, 6.0, 6.0), 1.0, 8, "regular", SEED, True)
     # Angle 0: the rotation is exactly the identity, so every face point is kept (closed
-    # box): 5 (x: 1.25..3.25) x 7 (y: 2.25..5.25) x 6 (z: 1.25..3.75) = 210 (analytic).
-    exact = AcquisitionZone(2.5, 3.0, 2.0, (1.25, 3.75, 2.5), 0.0, (0.0, 0.0, 1.0))
+    # box): 5 (x: 1..3) x 7 (y: 2..5) x 6 (z: 1..3.5) = 210 (analytic).
+    exact = AcquisitionZone(2.5, 3.0, 2.0, (1.0, 3.5, 2.25), 0.0, (0.0, 0.0, 1.0))
     assert len(sc.extract(grid, exact)) == 210
-    # Angle -90: cos(90 deg) = 6e-17 in the rotation matrix tips some face points out;
-    # extraction must still agree with zone.contains point for point.
-    for zone in (exact, AcquisitionZone(2.5, 2.0, 3.5, (2.25, 5.75, 2.5))):
+    # Angle -90: cos(90 deg) = 6e-17 in the rotation matrix would tip face points out;
+    # zone.face_epsilon_mm keeps them, as SCUS keeps them: 8 (y: 2..5.5) x 5 (x: 1..3) x
+    # 6 (z: 1..3.5) = 240 (analytic), and extraction agrees with zone.contains point for point.
+    turned = AcquisitionZone(2.5, 2.0, 3.5, (2.0, 5.5, 2.25))
+    assert len(sc.extract(grid, turned)) == 240
+    for zone in (exact, turned):
         got = sort_by_identity(sc.extract(grid, zone))
         want = sort_by_identity(brute_force(grid, zone))
         np.testing.assert_array_equal(identities(got), identities(want))

@@ -340,10 +340,12 @@ def test_space_and_projected_headers_are_scus_headers(tmp_path, mode):
     assert lines[:3] == [mode[0].lower(), "25 25 25", "10"]
     assert lines[3:11] == BOX0 and lines[82] == BOX9_LAST
     assert len(lines) == 83 + len(s)
+    # the analytic corners, to single precision: SCUS computes them in float (and so
+    # does sonofem, scatterers/scusfloat.py), 5.1203125 coming out as 5.1203129
     np.testing.assert_allclose(
         sc.element_box_corners(POSE)[[0, 7, 79]],
         [[9, 20.75, 5.1203125], [11, 20.75, 6.4171875], [11, 20.75, 25.0921875]],
-        rtol=0, atol=1e-12,
+        rtol=0, atol=2e-6,
     )
     row = s.positions_mm[0] if mode == "SPACE" else s.in_probe_frame(POSE)[0][::-1]
     assert lines[83] == g6([*row, s.amplitudes[0]])  # PROJECTED: depth elevation lateral
