@@ -259,15 +259,18 @@ def _cmd_elastography(args) -> int:
 
 def _cmd_scatterers(args) -> int:
     import scatterers
+    from sonofem.output import check_output_file, write_failed
 
     scene = _scene(args)
-    scat = scatterers.extract(scene.grid, scene.zone, weight=scene.phantom.weight)
     mode = args.mode or scene.outfile.mode
     path = Path(args.output or scene.outfile.name)
-    if path.exists() and not args.overwrite:
-        raise SceneError(f"{path} exists: choose another -o file or pass --overwrite", "-o")
-    scatterers.write(path, scat, scene.zone, mode, grid_dimension_mm=scene.grid.dimension_mm,
-                     precision=args.precision)
+    check_output_file(path, overwrite=args.overwrite)  # before the extraction
+    scat = scatterers.extract(scene.grid, scene.zone, weight=scene.phantom.weight)
+    try:
+        scatterers.write(path, scat, scene.zone, mode,
+                         grid_dimension_mm=scene.grid.dimension_mm, precision=args.precision)
+    except OSError as exc:  # disk full, or the folder changed since the check
+        raise write_failed(path, exc) from None
     print(f"{len(scat)} scatterers -> {path} ({mode})")
     return 0
 

@@ -8,7 +8,9 @@ refused unless ``force=True``, in which case it is replaced in one rename.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -35,23 +37,98 @@ def check_output_dir(outdir, *, overwrite: bool = False) -> None:
         raise SceneError(f"{outdir} is a file, not a folder: choose another -o folder", "-o")
     if outdir.exists() and not overwrite:
         raise SceneError(f"{outdir} exists: choose another -o folder or pass --overwrite", "-o")
-    parent = outdir.resolve().parent
+    if outdir.exists():
+        _check_replaceable(outdir)
+    _check_creatable(outdir, "-o", "folder")
+
+
+def check_output_file(path, *, overwrite: bool = False) -> None:
+    """Refuse, before any work, an output file that cannot be written.
+
+    As :func:`check_output_dir`: it exists (without ``overwrite``), is a folder, or its
+    folder does not accept new files.
+
+    Raises
+    ------
+    SceneError
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise SceneError(f"{path} is a folder, not a file: choose another -o file", "-o")
+    if path.exists() and not overwrite:
+        raise SceneError(f"{path} exists: choose another -o file or pass --overwrite", "-o")
+    _check_creatable(path, "-o", "file")
+
+
+def _check_creatable(target: Path, field: str, what: str) -> None:
+    """A trial folder where ``target``'s staging folder (or temporary file) will go."""
+    parent = target.resolve().parent
     existing = parent
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir():
-        raise SceneError(f"{existing} is a file: -o {outdir} cannot be created under it", "-o")
+        raise SceneError(f"{existing} is a file: {field} {target} cannot be created under it",
+                         field)
     try:
-        trial = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.check-", dir=existing))
+        trial = Path(tempfile.mkdtemp(prefix=f".{target.name}.check-", dir=existing))
     except OSError as exc:
-        if os.access(existing, os.W_OK | os.X_OK):
+        if _read_only(existing):
+            why = "is on a read-only file system"
+        elif os.access(existing, os.W_OK | os.X_OK):
             why = (f"refuses new folders ({exc.strerror}) although its permissions allow "
                    "them: it is not an ordinary disk (e.g. /proc, /sys)")
         else:
             why = f"is not writable ({exc.strerror})"
-        raise SceneError(f"cannot create -o {outdir}: {existing} {why}; choose an -o folder "
-                         "on a writable disk", "-o") from None
+        raise SceneError(f"cannot create {field} {target}: {existing} {why}; choose an "
+                         f"{field} {what} on a writable disk", field) from None
     trial.rmdir()
+
+
+def _read_only(path: Path) -> bool:
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+def _is_mount_point(path: Path) -> bool:
+    """True for a mount point, bind mounts included.
+
+    ``os.path.ismount`` compares devices, which a bind mount of the same file system
+    shares; /proc/self/mountinfo lists it.
+    """
+    if os.path.ismount(path):
+        return True
+    real = os.path.realpath(path)
+    try:
+        with open("/proc/self/mountinfo") as mounts:
+            points = [line.split()[4] for line in mounts if len(line.split()) > 4]
+    except OSError:  # not Linux
+        return False
+    decoded = (re.sub(r"\\([0-7]{3})", lambda m: chr(int(m.group(1), 8)), p) for p in points)
+    return real in decoded
+
+
+def _check_replaceable(outdir: Path) -> None:
+    """``--overwrite`` renames the old folder away: refuse one that cannot be renamed."""
+    if _is_mount_point(outdir):
+        raise SceneError(f"{outdir} is a mount point: --overwrite replaces the folder by "
+                         "renaming it, which a mount point cannot be; write into a folder "
+                         f"inside it (e.g. -o {outdir / 'run'})", "-o")
+    if _read_only(outdir) or not os.access(outdir, os.W_OK | os.X_OK):
+        raise SceneError(f"{outdir} is not writable (read-only file system or permissions): "
+                         "--overwrite cannot replace it; choose another -o folder", "-o")
+
+
+def write_failed(outdir: Path, exc: OSError) -> SceneError:
+    """The one-line error for a write of ``outdir`` (a folder or file) that failed."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        what += " (the disk or quota is full: free space or choose another -o)"
+    elif exc.errno == errno.EROFS:
+        what += " (read-only file system: choose another -o)"
+    return SceneError(f"writing {outdir} failed: {what}; nothing was written under "
+                      f"{outdir.name}", "-o")
 
 
 @contextlib.contextmanager
@@ -87,17 +164,38 @@ def staged_directory(outdir, *, force: bool = False):
     except OSError as exc:
         raise SceneError(f"cannot write into {parent}: {exc.strerror}", "-o") from None
     try:
-        yield stage
-        if outdir.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.old-", dir=parent))
-            os.replace(outdir, trash / outdir.name)
-            os.replace(stage, outdir)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(stage, outdir)
+        try:
+            yield stage
+            _replace(stage, outdir, parent)
+        except OSError as exc:
+            raise write_failed(outdir, exc) from None
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+
+
+def _replace(stage: Path, outdir: Path, parent: Path) -> None:
+    """Rename ``stage`` onto ``outdir``.
+
+    An old ``outdir`` goes to a trash folder first and comes back if the second rename
+    fails; no trash folder is left on failure.
+    """
+    if not outdir.exists():
+        os.replace(stage, outdir)
+        return
+    trash = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.old-", dir=parent))
+    try:
+        os.replace(outdir, trash / outdir.name)
+    except OSError:
+        trash.rmdir()
+        raise
+    try:
+        os.replace(stage, outdir)
+    except OSError:
+        os.replace(trash / outdir.name, outdir)
+        trash.rmdir()
+        raise
+    shutil.rmtree(trash, ignore_errors=True)
 
 
 @contextlib.contextmanager

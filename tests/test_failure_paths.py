@@ -75,3 +75,113 @@ def test_validate_warns_above_40_percent(tmp_path, capsys, depth_mm, warned):
     if warned:
         assert warnings[0].startswith(f"sonofem: warning: depth {depth_mm:g} mm is "
                                       f"{10 * depth_mm:.0f} %")
+
+
+# -- read-only and full targets (findings 6, 7) ---------------------------------------------
+
+def _mount(*argv) -> str | None:
+    """Run ``mount argv``; the reason it failed, or None."""
+    import subprocess
+
+    try:
+        run = subprocess.run(["mount", *argv], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return str(exc)
+    return None if run.returncode == 0 else (run.stderr.strip() or f"exit {run.returncode}")
+
+
+def _umount(path) -> None:
+    import subprocess
+
+    subprocess.run(["umount", str(path)], capture_output=True, timeout=30, check=False)
+
+
+@pytest.fixture
+def read_only_mount(tmp_path):
+    """A read-only bind mount ``tmp_path/ro`` (skipped where mount is not permitted)."""
+    source, target = tmp_path / "ro-source", tmp_path / "ro"
+    source.mkdir()
+    (source / "old.txt").write_text("kept")
+    target.mkdir()
+    why = _mount("--bind", str(source), str(target))
+    if why is not None:
+        pytest.skip(f"bind mount not permitted here (needs root or CAP_SYS_ADMIN): {why}")
+    try:
+        why = _mount("-o", "remount,ro,bind", str(target))
+        if why is not None:
+            pytest.skip(f"read-only remount not permitted here: {why}")
+        yield target
+    finally:
+        _umount(target)
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 64 kB tmpfs ``tmp_path/full``: a frame's outputs do not fit (skipped without mount)."""
+    target = tmp_path / "full"
+    target.mkdir()
+    why = _mount("-t", "tmpfs", "-o", "size=64k", "tmpfs", str(target))
+    if why is not None:
+        pytest.skip(f"tmpfs mount not permitted here (needs root or CAP_SYS_ADMIN): {why}")
+    try:
+        yield target
+    finally:
+        _umount(target)
+
+
+def _left_over(folder) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_scatterers_into_a_read_only_folder_is_one_line(read_only_mount, tmp_path, capsys):
+    """Finding 6: a traceback (OSError EROFS from the temporary file), exit 1."""
+    scene = small_scene(tmp_path)
+    code = cli.main(["scatterers", str(scene), "-o", str(read_only_mount / "s.txt")])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
+    assert f"{read_only_mount} is on a read-only file system" in err
+    assert _left_over(read_only_mount) == ["old.txt"]
+
+
+def test_run_overwrite_onto_a_read_only_mount_point_refused_before_the_solve(
+        read_only_mount, tmp_path, capsys):
+    """Finding 7: solved, then OSError EBUSY renaming the mount point away, exit 1, and an
+    empty ``.ro.old-*`` folder left beside it."""
+    scene = small_scene(tmp_path)
+    code = cli.main(["run", str(scene), "-o", str(read_only_mount), "--overwrite"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
+    assert "is a mount point" in err and "solving" not in err
+    assert _left_over(tmp_path) == ["ro", "ro-source", "scene.json"]
+    assert _left_over(read_only_mount) == ["old.txt"]
+
+
+def test_run_into_a_full_disk_is_one_line_and_leaves_nothing(full_disk, tmp_path, capsys):
+    """The outputs (PNG, HDF5, XDMF: ~0.3 MB) do not fit in 64 kB: ENOSPC while writing the
+    staging folder, reported in one line; no staging folder, no final folder."""
+    scene = small_scene(tmp_path)
+    out = full_disk / "out"
+    code = cli.main(["run", str(scene), "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
+    assert f"writing {out} failed" in err and "disk or quota is full" in err
+    assert _left_over(full_disk) == []
+
+
+def test_scatterers_into_a_full_disk_is_one_line_and_leaves_nothing(full_disk, tmp_path,
+                                                                   capsys):
+    """~2,100 scatterers as SPACE text (~60 kB with the header) plus HDF5 metadata: the
+    20 mm-wide zone's rows overflow 64 kB (counted: the text written to a normal disk)."""
+    scene = small_scene(tmp_path, block_mm=20.0)
+    data = json.loads(scene.read_text())
+    data["AcquisitionZone"]["Dimension"] = {"Width": 12, "Height": 4, "Depth": 10}
+    scene.write_text(json.dumps(data))
+    ok = tmp_path / "s.txt"
+    assert cli.main(["scatterers", str(scene), "-o", str(ok)]) == 0
+    assert ok.stat().st_size > 64 * 1024  # so it cannot fit
+    capsys.readouterr()
+    code = cli.main(["scatterers", str(scene), "-o", str(full_disk / "s.txt")])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
+    assert "disk or quota is full" in err
+    assert _left_over(full_disk) == []
