@@ -62,9 +62,18 @@ if [ ! -f "$root/.sonofem-base" ] || [ "$(cat "$root/.sonofem-base")" != "$want"
   rm -rf "$root" "$root.partial"
   mkdir -p "$base"
   t0=$SECONDS
-  debootstrap --variant=minbase --include=make "$other" "$root.partial" "$mirror" \
-    > "$base/debootstrap-$other.log" 2>&1 || {
-      tail -20 "$base/debootstrap-$other.log" >&2; die "debootstrap $other failed (log: $base/debootstrap-$other.log)"; }
+  # The bare minbase system is kept as a tarball: a changed setup script starts again from
+  # it (same packages as debootstrap gives, without downloading them again).
+  pristine=$base/$other-minbase.tar
+  if [ -f "$pristine" ]; then
+    mkdir -p "$root.partial"
+    tar -C "$root.partial" -xf "$pristine" || die "cannot unpack $pristine; delete it and rerun"
+  else
+    debootstrap --variant=minbase --include=make "$other" "$root.partial" "$mirror" \
+      > "$base/debootstrap-$other.log" 2>&1 || {
+        tail -20 "$base/debootstrap-$other.log" >&2; die "debootstrap $other failed (log: $base/debootstrap-$other.log)"; }
+    tar -C "$root.partial" -cf "$pristine.partial" . && mv "$pristine.partial" "$pristine"
+  fi
   echo "$want" > "$root.partial/.sonofem-base"
   mv "$root.partial" "$root"
   say "chroot built in $((SECONDS - t0)) s"
@@ -90,6 +99,10 @@ git -C "$root/root/sonofem" checkout -q "$commit"
 mount -t proc proc "$root/proc"; mounted+=("$root/proc")
 mount --rbind /dev "$root/dev"; mount --make-rslave "$root/dev"; mounted+=("$root/dev")
 mount --rbind /sys "$root/sys"; mount --make-rslave "$root/sys"; mounted+=("$root/sys")
+# apt's downloaded packages live outside the chroot, so a rebuilt chroot installs from them
+archives=$base/$other-apt-archives
+mkdir -p "$archives/partial" "$root/var/cache/apt/archives"
+mount --bind "$archives" "$root/var/cache/apt/archives"; mounted+=("$root/var/cache/apt/archives")
 
 # 5. Setup and the suite inside, with a clean environment and an empty form cache.
 envs=(HOME=/root PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
