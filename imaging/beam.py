@@ -63,6 +63,7 @@ array itself:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -111,8 +112,9 @@ class Beam:
         Relative two-way amplitude on the elevation axis (``y = 0``), max 1.
     sigma_axial_mm : float
         Envelope standard deviation along depth, mm (depth independent).
-    transmit_focus_mm : float or None
-        Transmit focal depth, mm (``None`` for plane waves).
+    transmit_focus_mm : float, tuple of float, or None
+        Transmit focal depth, mm (``None`` for plane waves; a tuple for focal zones,
+        :func:`stitch_focal_zones`).
     elevation_mm : (m,) ndarray of float or None
         Uniform elevations, symmetric about 0, mm.
     elevation_gain : (n, m) ndarray of float or None
@@ -128,7 +130,7 @@ class Beam:
     sigma_elevation_mm: np.ndarray
     amplitude: np.ndarray
     sigma_axial_mm: float
-    transmit_focus_mm: float | None
+    transmit_focus_mm: float | tuple[float, ...] | None
     elevation_mm: np.ndarray | None = None
     elevation_gain: np.ndarray | None = None
     chirp_rad_mm2: np.ndarray | None = None
@@ -571,16 +573,76 @@ def beam_from_settings(settings, max_depth_mm: float, *, sigma_axial_mm: float) 
     Beam
         ``transmit_focus_mm`` defaults to half of ``max_depth_mm`` when unset.
     """
-    focus = None
+    foci = [None]
     if settings.transmits == "focused":
-        focus = float(settings.transmit_focus_mm or max_depth_mm / 2.0)
-    return _beam(float(max_depth_mm), float(sigma_axial_mm), focus, settings.transmits,
-                 float(settings.plane_wave_angle_deg), float(settings.centre_frequency_mhz),
-                 float(settings.bandwidth), float(settings.speed_of_sound_m_s),
-                 int(settings.elements), float(settings.pitch_mm),
-                 float(settings.element_width_mm or 0.0), float(settings.element_height_mm),
-                 float(settings.elevation_focus_mm or math.inf),
-                 float(settings.f_number_transmit), float(settings.f_number_receive))
+        f = settings.transmit_focus_mm
+        foci = [float(v) for v in f] if isinstance(f, tuple | list) else [
+            float(f or max_depth_mm / 2.0)]
+    beams = [_beam(float(max_depth_mm), float(sigma_axial_mm), focus, settings.transmits,
+                   float(settings.plane_wave_angle_deg), float(settings.centre_frequency_mhz),
+                   float(settings.bandwidth), float(settings.speed_of_sound_m_s),
+                   int(settings.elements), float(settings.pitch_mm),
+                   float(settings.element_width_mm or 0.0), float(settings.element_height_mm),
+                   float(settings.elevation_focus_mm or math.inf),
+                   float(settings.f_number_transmit), float(settings.f_number_receive))
+             for focus in foci]
+    return beams[0] if len(beams) == 1 else stitch_focal_zones(beams)
+
+
+def zone_boundaries_mm(foci_mm) -> np.ndarray:
+    """Depths where one focal zone hands over to the next: the midpoints between foci, mm."""
+    f = np.asarray(foci_mm, dtype=float)
+    return 0.5 * (f[1:] + f[:-1])
+
+
+def zone_index(depth_mm, foci_mm) -> np.ndarray:
+    """The focal zone (index into ``foci_mm``) that images each depth."""
+    return np.searchsorted(zone_boundaries_mm(foci_mm), np.asarray(depth_mm, dtype=float),
+                           side="right")
+
+
+def stitch_focal_zones(beams: list[Beam]) -> Beam:
+    """One beam from several focal zones, stitched at the midpoints between their foci.
+
+    As a scanner's multi-zone focusing: each scan line is transmitted once per zone
+    (focus ``F_i``, aperture ``F_i / F#_tx``) and the echoes of the depths between the
+    midpoints ``(F_{i-1} + F_i) / 2`` and ``(F_i + F_{i+1}) / 2`` are taken from zone
+    ``i``. The lateral width and chirp at a depth are that zone's; the amplitude is
+    that zone's scaled to be continuous at every boundary (scanners equalise the zones'
+    gains; without it a deeper zone's wider aperture would step the brightness), then
+    normalised to 1 at its maximum. Elevation does not depend on the transmit focus.
+
+    Parameters
+    ----------
+    beams : list of Beam
+        Single-focus beams on the same depth table, foci increasing.
+
+    Returns
+    -------
+    Beam
+        ``transmit_focus_mm`` the tuple of foci.
+    """
+    foci = [b.transmit_focus_mm for b in beams]
+    z = beams[0].depth_mm
+    zone = zone_index(z, foci)
+    amplitude = np.empty_like(z)
+    sigma = np.empty_like(z)
+    chirp = np.empty_like(z)
+    scale = 1.0
+    for i, b in enumerate(beams):
+        if i:  # continuous at the boundary with the zone above
+            boundary = zone_boundaries_mm(foci)[i - 1]
+            scale *= (np.interp(boundary, z, beams[i - 1].amplitude)
+                      / np.interp(boundary, z, b.amplitude))
+        rows = zone == i
+        amplitude[rows] = scale * b.amplitude[rows]
+        sigma[rows] = b.sigma_lateral_mm[rows]
+        chirp[rows] = 0.0 if b.chirp_rad_mm2 is None else b.chirp_rad_mm2[rows]
+    amplitude /= amplitude.max()
+    for t in (amplitude, sigma, chirp):
+        t.setflags(write=False)
+    return dataclasses.replace(beams[0], sigma_lateral_mm=sigma, amplitude=amplitude,
+                               chirp_rad_mm2=chirp, transmit_focus_mm=tuple(foci))
 
 
 @functools.lru_cache(maxsize=32)

@@ -160,3 +160,67 @@ def test_remap_gain_and_dynamic_range(speckle):
     np.testing.assert_allclose(image.bmode(-3.0, 30.0), np.clip(db - 3.0, -30, 0), atol=1e-9)
     with pytest.raises(ValueError, match="dynamic_range_db must be > 0"):
         image.bmode(0.0, 0.0)
+
+
+# ---------------------------------------------------------------- focal zones
+
+
+def point_fwhm_mm(settings, depth_mm):
+    """Lateral FWHM of a point target at ``depth_mm`` (convolution model, L11-5v), mm."""
+    image = imaging.simulate_bmode([[0.0, 0.0, depth_mm]], [1.0], width_mm=6.0,
+                                   depth_mm=DEPTH_MM, settings=settings)
+    iz, _ = np.unravel_index(np.argmax(image.envelope), image.envelope.shape)
+    return imaging.metrics.fwhm(image.envelope[iz], image.rf_spacing_mm[1])
+
+
+def test_focal_zones_match_a_single_focus_at_each_zone():
+    # two zones, foci 8 and 18 mm (stitched at 13 mm): at each focus the lateral width
+    # within 10 % of a single focus placed there (the issue's target); a single focus at
+    # 18 mm is > 15 % wider at 8 mm (what the zones buy)
+    zones = settings_for_probe("L11-5v", transmit_focus_mm=(8.0, 18.0))
+    for focus in (8.0, 18.0):
+        single = point_fwhm_mm(settings_for_probe("L11-5v", transmit_focus_mm=focus), focus)
+        assert point_fwhm_mm(zones, focus) == pytest.approx(single, rel=0.10)
+    far_focus = point_fwhm_mm(settings_for_probe("L11-5v", transmit_focus_mm=18.0), 8.0)
+    assert far_focus > 1.15 * point_fwhm_mm(zones, 8.0)
+
+
+def test_focal_zone_beam_is_stitched_at_the_midpoints():
+    zones = imaging.psf_from_settings(settings_for_probe("L11-5v", transmit_focus_mm=(8.0, 18.0)),
+                                      DEPTH_MM).beam
+    near = imaging.psf_from_settings(settings_for_probe("L11-5v", transmit_focus_mm=8.0),
+                                     DEPTH_MM).beam
+    far = imaging.psf_from_settings(settings_for_probe("L11-5v", transmit_focus_mm=18.0),
+                                    DEPTH_MM).beam
+    z = zones.depth_mm
+    assert zones.transmit_focus_mm == (8.0, 18.0)
+    above, below = z < 12.99, z > 13.01
+    np.testing.assert_array_equal(zones.sigma_lateral_mm[above], near.sigma_lateral_mm[above])
+    np.testing.assert_array_equal(zones.sigma_lateral_mm[below], far.sigma_lateral_mm[below])
+    # amplitude continuous at 13 mm (the zones' gains equalised), max 1
+    i = int(np.argmin(np.abs(z - 13.0)))
+    assert zones.amplitude[i + 1] == pytest.approx(zones.amplitude[i], rel=0.01)
+    assert zones.amplitude.max() == 1.0
+
+
+@pytest.mark.parametrize("value, pattern", [
+    ([15, 10], r"focal zones must be in increasing depth, got 10 mm after 15 mm"),
+    ([10, 250], r"focus 1 must lie in \(0, 200\] mm"),
+    ([], r"must be a depth in mm or a list of increasing depths"),
+    ("deep", r"must be a depth in mm or a list"),
+])
+def test_bad_focal_zones_one_line(value, pattern):
+    with pytest.raises(SceneError, match=r"Imaging\.TransmitFocus: " + pattern) as info:
+        scene_with({"Probe": "L11-5v", "TransmitFocus": value})
+    assert "\n" not in str(info.value)
+
+
+def test_scene_reads_focal_zones_and_scan_keys():
+    s = scene_with({"Probe": "L11-5v", "TransmitFocus": [8, 18], "LinePitch": 0.1,
+                    "ColumnsPerLine": 2}).imaging
+    assert (s.transmit_focus_mm, s.line_pitch_mm, s.columns_per_line) == ((8.0, 18.0), 0.1, 2)
+    assert scene_with({"Probe": "L11-5v", "TransmitFocus": [12]}).imaging.transmit_focus_mm == 12.0
+    with pytest.raises(SceneError, match=r"Imaging\.LinePitch: must be > 0"):
+        scene_with({"Probe": "L11-5v", "LinePitch": 0})
+    with pytest.raises(SceneError, match=r"Imaging\.ColumnsPerLine: must be >= 1"):
+        scene_with({"Probe": "L11-5v", "ColumnsPerLine": 0})

@@ -7,6 +7,7 @@ and the widths measured by benchmarks/bench_simus.py (docs/bench-simus.md).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 
 import h5py
@@ -21,7 +22,10 @@ pytest.importorskip("pymust")
 
 from imaging.simus import simulate_simus  # noqa: E402
 
-L11 = settings_for_probe("L11-5v", transmit_focus_mm=15.0, model="simus")
+# lines 0.1 mm apart (<= half the 0.32 mm narrowest lateral FWHM: no undersampling
+# warning), 3 RF columns per line (0.033 mm lateral RF step for the width measurements)
+L11 = settings_for_probe("L11-5v", transmit_focus_mm=15.0, model="simus", line_pitch_mm=0.1,
+                         columns_per_line=3)
 DEPTHS = (5.0, 15.0, 25.0)
 
 
@@ -50,8 +54,8 @@ def test_simus_points_where_they_are(points):
         # 0.5 % (pymust's RF comes out up to 0.4 % late at depth, measured: 25.09 mm for 25)
         assert abs(image.rf_lateral_mm[j]) <= dx + 1e-9
         assert image.rf_depth_mm[i] == pytest.approx(z, rel=0.005, abs=dz)
-    # one progress line per focused scan line (2 mm zone, 0.3 mm pitch: 7 lines) + header
-    assert log.count("simus: transmit") == 7
+    # one progress line per focused scan line (2 mm zone, 0.1 mm pitch: 20 lines) + header
+    assert log.count("simus: transmit") == 20
     assert image.bmode_db.shape == (L11.pixels_axial, L11.pixels_lateral)
     # display pixels sample the RF-grid envelope whose maximum is 0 dB
     assert -3.0 < image.bmode_db.max() <= 0.0
@@ -110,3 +114,42 @@ def test_compounded_plane_waves_match_the_beam_model():
     amps = np.array(amps)
     db = 20 * np.log10(amps / amps[-1])  # relative to 25 mm, each model
     np.testing.assert_allclose(db[:, 1], db[:, 0], atol=2.5)
+
+
+# ------------------------------------------------------------ issue 30: gain, 3-D, scan
+
+
+def point_peak(positions, settings=L11, depth=26.0, width=1.0):
+    """Envelope maximum within 1 mm of the first point's depth (SIMUS)."""
+    image = simulate_simus(np.asarray(positions, dtype=float), np.ones(len(positions)),
+                           width_mm=width, depth_mm=depth, settings=settings,
+                           stream=io.StringIO())
+    rows = np.abs(image.rf_depth_mm - positions[0][2]) < 1.0
+    return float(image.envelope[rows].max())
+
+
+def test_simus_gain_is_the_same_for_any_scatterer_set():
+    # the point at 10 mm alone, and with a second point 14 mm deeper and 1 mm aside
+    # (pymust's own frequency step would change with the farther point: its echo at
+    # 10 mm then comes out 0.56 x, measured): with the fixed frequency grid the same
+    # within 0.1 % (the second point's side lobes at 10 mm are below -80 dB)
+    alone = point_peak([[0.0, 0.0, 10.0]])
+    with_far = point_peak([[0.0, 0.0, 10.0], [1.0, 0.0, 24.0]])
+    assert with_far == pytest.approx(alone, rel=1e-3)
+
+
+def test_simus_runs_3d_whatever_the_elevation():
+    # every |y| < 1 nm would make pymust drop the element height and the lens (2-D, another
+    # gain); forced 3-D, a point at y = 0 gives the echo of a point 10 um off the plane
+    # within 0.1 % (the elevation factor at 10 um is 1 - 3e-4: beam.elevation_field)
+    on_plane = point_peak([[0.0, 0.0, 10.0]])
+    off_plane = point_peak([[0.0, 0.01, 10.0]])
+    assert on_plane == pytest.approx(off_plane, rel=1e-3)
+
+
+def test_simus_warns_when_lines_undersample_the_beam():
+    from imaging.simus import UndersampledScanWarning
+
+    coarse = dataclasses.replace(L11, line_pitch_mm=0.3, columns_per_line=1)
+    with pytest.warns(UndersampledScanWarning, match=r"line pitch 0\.3 mm is more than half"):
+        point_peak([[0.0, 0.0, 10.0]], coarse, depth=12.0)
