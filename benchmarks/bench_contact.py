@@ -81,7 +81,7 @@ def block_table(depth, comm):
             out = []
             for patch in ("contact", "prescribed"):
                 start = time.perf_counter()
-                d = fem.solve(block_with(rotation, patch, 1.0, 2.0), depth_mm=depth, comm=comm)
+                d = fem.solve(block_with(rotation, patch, 1.0, 2.0), depths=depth, comm=comm)
                 out.append((d, time.perf_counter() - start))
             (c, tc), (p, tp) = out
             print(f"| {kind} | {deg:g} | {c.reaction_force_n:.5f} | {c.contact_width_mm:.2f} | "
@@ -258,11 +258,11 @@ def time_table(args, level, comm):
     import fem
 
     prescribed = scene_with(args.scene, args.preset, args.edge_radius, patch="prescribed")
-    fem.solve(prescribed, depth_mm=args.time_depth, comm=comm)  # forms compiled, caches warm
-    fem.solve(level, depth_mm=args.time_depth, comm=comm)
-    t_c, c_c, c = timed(lambda: fem.solve(level, depth_mm=args.time_depth, comm=comm),
+    fem.solve(prescribed, depths=args.time_depth, comm=comm)  # forms compiled, caches warm
+    fem.solve(level, depths=args.time_depth, comm=comm)
+    t_c, c_c, c = timed(lambda: fem.solve(level, depths=args.time_depth, comm=comm),
                         args.repeat)
-    t_p, c_p, p = timed(lambda: fem.solve(prescribed, depth_mm=args.time_depth, comm=comm),
+    t_p, c_p, p = timed(lambda: fem.solve(prescribed, depths=args.time_depth, comm=comm),
                         args.repeat)
     print(f"\nOne frame's FEM at {args.time_depth:g} mm, preset {args.preset} (fem.solve: mesh, "
           f"assembly, solve; median of {args.repeat}, warm form cache)\n")
@@ -288,7 +288,7 @@ def pose_table(args, comm):
             rotation = [BASE, {"Angle": deg, "Axis": axis}]
             s = scene_with(args.scene, args.preset, args.edge_radius, rotation)
             start = time.perf_counter()
-            c = fem.solve(s, depth_mm=args.pose_depth, comm=comm)
+            c = fem.solve(s, depths=args.pose_depth, comm=comm)
             print(f"| {kind} | {deg:g} | {c.reaction_force_n:.4f} | {c.contact_width_mm:.2f} | "
                   f"{c.max_penetration_mm:.1e} | {time.perf_counter() - start:.1f} |",
                   flush=True)

@@ -89,7 +89,7 @@ def main() -> None:
 
     scene = phantoms.load_scene(ROOT / "examples" / "thesis_inclusion.json")
     scene = dataclasses.replace(scene, fem=dataclasses.replace(scene.fem, model="linear"))
-    base = fem.solve(scene, depth_mm=2.5)  # the measured table is the linear model's
+    base = fem.solve(scene, depths=2.5)  # the measured table is the linear model's
     rows = [measure(scene, base, s) for s in STEPS_MM]
     text = table(rows)
     print(text, end="")

@@ -47,10 +47,10 @@ points = np.load(sys.argv[6])["homogeneous_points_mm"]
 times = []
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # P1 locking warning: that is what is measured
-    fem.solve(scene, depth_mm=2.5)  # JIT warm-up
+    fem.solve(scene, depths=2.5)  # JIT warm-up
     for _ in range(repeats):
         start = time.perf_counter()
-        d = fem.solve(scene, depth_mm=2.5)
+        d = fem.solve(scene, depths=2.5)
         times.append(time.perf_counter() - start)
 big = np.random.default_rng(0).uniform(0, 25, (1_000_000, 3))
 evals = []
@@ -78,12 +78,12 @@ import numpy as np
 import fem, phantoms
 scene = phantoms.load_scene(sys.argv[2])
 scene = replace(scene, fem=replace(scene.fem, symmetry=sys.argv[1] == "1", model="linear"))
-fem.solve(scene, depth_mm=2.5)  # JIT warm-up
+fem.solve(scene, depths=2.5)  # JIT warm-up
 times = []
 for _ in range(int(sys.argv[3])):
     MPI.COMM_WORLD.Barrier()
     start = time.perf_counter()
-    d = fem.solve(scene, depth_mm=2.5)
+    d = fem.solve(scene, depths=2.5)
     times.append(MPI.COMM_WORLD.allreduce(time.perf_counter() - start, op=MPI.MAX))
 if MPI.COMM_WORLD.rank == 0:
     print(json.dumps({"dofs": d.dofs, "times": times, "force": d.reaction_force_n}))

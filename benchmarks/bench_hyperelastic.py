@@ -55,7 +55,7 @@ def run(scene_name, preset, radius, depths, log=print):
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        linear = fem.solve(scene, depth_mm=1.0, comm=comm, model="linear")
+        linear = fem.solve(scene, depths=1.0, comm=comm, model="linear")
     t_linear = time.perf_counter() - start
     start = time.perf_counter()
     hyper = models.build_hyperelastic(scene, max(depths), comm=comm)

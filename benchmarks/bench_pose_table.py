@@ -89,7 +89,7 @@ def prescribed_stiffness(args, kind, degrees, comm):
                        patch="prescribed")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return fem.solve(scene, depth_mm=1.0, comm=comm).reaction_force_n
+        return fem.solve(scene, depths=1.0, comm=comm).reaction_force_n
 
 
 def read_table(path):

@@ -68,7 +68,7 @@ def main(argv=None):
         start = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            d = fem.solve(scene, depth_mm=args.depth, comm=MPI.COMM_SELF)
+            d = fem.solve(scene, depths=args.depth, comm=MPI.COMM_SELF)
         results.append((factor, scene, d, time.perf_counter() - start))
     scene = results[-1][1]
     points = scatterers.extract(scene.grid, scene.zone, weight=scene.phantom.weight).positions_mm

@@ -142,8 +142,8 @@ def bench_fem(tmp: Path, voxels=(1.0, 0.5, 0.25, 0.125)):
     sys.path.insert(0, str(ROOT / "tests"))
     from volume_files import sphere_labels
 
+    import fem
     import phantoms.phantom as pp
-    from fem import api
 
     centre, radius = (12.5, 19.0, 12.5), 3.0
 
@@ -164,7 +164,7 @@ def bench_fem(tmp: Path, voxels=(1.0, 0.5, 0.25, 0.125)):
             warnings.simplefilter("ignore", SceneWarning)
             sc = parse_scene(scene(geom))
         t0 = time.perf_counter()
-        d = api.solve(sc)
+        d = fem.solve(sc)
         return d.reaction_force_n, d.displacement_at(sc.zone.probe_to_world(probe)), \
             time.perf_counter() - t0
 

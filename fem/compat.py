@@ -34,6 +34,10 @@ import ufl
 _JIT_FILE_LEAK = r"unclosed file <_io\.TextIOWrapper name='[^']*libffcx_[^']*\.c' mode='x'"
 """ffcx's ``get_cached_module`` opens the module's C file with ``open(name, "x")`` and drops it."""
 
+# ffcx (imported by dolfinx) turns on logging.captureWarnings at import, which sends every
+# warning of the process to the logging module instead of stderr; put Python's default back
+logging.captureWarnings(False)
+
 
 _UFL_ARRAY_METADATA = r"Applying str\(\) to a metadata value of type ndarray"
 """UFL 2024 (dolfinx 0.9) warns when it hashes a form whose measure carries an array,

@@ -164,7 +164,7 @@ for name in deformed:
     assert abs(force[name][2] / force[name][1] - 1.8) < 1e-9, force[name]
 # The sweep scales one solve at 4.5 mm; an independent solve at 2.5 mm must give
 # the same force and field (linearity of the model, not of the bookkeeping).
-direct = fem.solve(scenes["homogeneous"], depth_mm=2.5)
+direct = fem.solve(scenes["homogeneous"], depths=2.5)
 assert abs(direct.reaction_force_n / force["homogeneous"][1] - 1) < 1e-6, direct.reaction_force_n
 probe_points = deformed["homogeneous"][1].zone.corners_mm()
 scaled_u = deformed["homogeneous"][2].deformation.scaled(2.5 / 4.5).displacement_at(probe_points)

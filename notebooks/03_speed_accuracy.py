@@ -83,10 +83,10 @@ solves = {}
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     for element in ("P1", "P2", "TH"):  # form compilation (cached on disk) is not timed
-        fem.solve(with_fem(element, "fast"), depth_mm=DEPTH_MM)
+        fem.solve(with_fem(element, "fast"), depths=DEPTH_MM)
     for element, preset in CONFIGS:
         start = time.perf_counter()
-        deformation = fem.solve(with_fem(element, preset), depth_mm=DEPTH_MM)
+        deformation = fem.solve(with_fem(element, preset), depths=DEPTH_MM)
         solves[element, preset] = (time.perf_counter() - start, deformation)
 for message in sorted({str(w.message) for w in caught}):
     print("warning:", message)  # P1's locking warning: that is what is measured

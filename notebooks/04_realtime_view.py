@@ -131,7 +131,7 @@ def force_check(depth_mm=2.5):
     import fem
 
     condensed = render(depth_mm, 0.0).force_n
-    return condensed, fem.solve(scene, depth_mm=depth_mm).reaction_force_n
+    return condensed, fem.solve(scene, depths=depth_mm).reaction_force_n
 
 
 # %%

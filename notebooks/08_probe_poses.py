@@ -78,8 +78,8 @@ for deg in (0.0, 15.0, 30.0):
     rotation = [BASE, {"Angle": deg, "Axis": {"x": 1, "y": 0, "z": 0}}]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        c = fem.solve(block(rotation, "contact"), depth_mm=0.5, comm=MPI.COMM_SELF)
-        p = fem.solve(block(rotation, "prescribed"), depth_mm=0.5, comm=MPI.COMM_SELF)
+        c = fem.solve(block(rotation, "contact"), depths=0.5, comm=MPI.COMM_SELF)
+        p = fem.solve(block(rotation, "prescribed"), depths=0.5, comm=MPI.COMM_SELF)
     frames[deg] = c
     rows.append((deg, c.reaction_force_n, c.contact_width_mm, c.max_penetration_mm,
                  p.reaction_force_n))

@@ -293,11 +293,11 @@ def timed_solve(scene: Scene, config: Config, depth_mm: float, repeats: int = 1)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="element P1 locks")
         if repeats > 1:
-            fem.solve(configured, depth_mm=depth_mm)
+            fem.solve(configured, depths=depth_mm)
         for _ in range(max(1, repeats)):
             with _PeakMemory() as memory:
                 start = time.perf_counter()
-                deformation = fem.solve(configured, depth_mm=depth_mm)
+                deformation = fem.solve(configured, depths=depth_mm)
                 times.append(time.perf_counter() - start)
             peak = max(peak, memory.increase_mb)
     return deformation, float(np.median(times)), peak

@@ -64,6 +64,9 @@ def _cmd_validate(args) -> int:
     size = preflight.check(scene, allow_large=args.allow_large)
     _depth_warnings(scene)
     print(f"size       {size.text()}")
+    from fem.plan import make_plan  # the one model decision (no dolfinx, no mesh)
+
+    print("\n".join(make_plan(scene).lines()))
     print("scene is valid")
     if args.view:
         from sonofem.view import render_scene
@@ -172,14 +175,11 @@ def _cmd_sweep(args) -> int:
                                allow_large=args.allow_large)
         progress(f"probe path of {len(positions)} positions at {depth:g} mm "
                  "(precomputed probe response, cached)")
-        if scene.fem.model == "auto" and rank == 0 and depth > 0:
-            print("sonofem: FEM.Model auto: --path keeps the linear model (real-time sliding "
-                  "uses the precomputed linear probe response; its range is not checked); for "
-                  "a neo-Hookean frame at one position use `sonofem run`", file=sys.stderr)
-        elif scene.fem.model != "linear" and rank == 0:
-            print(f"sonofem: FEM.Model {scene.fem.model}: --path uses the linear probe response "
-                  "(precomputed, exact for linear elasticity only); the frames are linear",
-                  file=sys.stderr)
+        from fem.plan import make_plan
+
+        if rank == 0 and depth > 0:  # the plan says when --path is not the asked model
+            for note in make_plan(scene, kind="path").notes:
+                print(f"sonofem: {note}", file=sys.stderr)
         # the response is serial (rank 0 builds it, the others read its cache); the frames
         # are shared among the ranks
         frames = realtime.probe_path_frames(scene, positions, depth, comm=comm)

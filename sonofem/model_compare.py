@@ -105,16 +105,16 @@ def _neo_hookean_path(scene, depths, comm, progress):
     import fem
 
     try:
-        return fem.solve_depths(scene, depths, model="neo-hookean", comm=comm,
-                                progress=progress), None
+        return fem.solve(scene, depths=depths, model="neo-hookean", comm=comm,
+                         progress=progress), None
     except fem.FemSolverError as exc:
         found = re.search(r"reached ([0-9.]+) mm", str(exc))
         reached = float(found.group(1)) if found else 0.0
         below = [d for d in depths if d <= reached + 1e-9]
         if not below:
             return [], str(exc)
-        return fem.solve_depths(scene, below, model="neo-hookean", comm=comm,
-                                progress=progress), str(exc)
+        return fem.solve(scene, depths=below, model="neo-hookean", comm=comm,
+                         progress=progress), str(exc)
 
 
 def compare_models(scene: Scene, depths_mm, *, edge_radius_mm=0.0, images=True, comm=None,
@@ -154,7 +154,7 @@ def compare_models(scene: Scene, depths_mm, *, edge_radius_mm=0.0, images=True, 
     start = time.perf_counter()
     with warnings.catch_warnings():  # the linear range is what is being measured here
         warnings.simplefilter("ignore", fem.LinearRangeWarning)
-        linear = fem.solve_depths(scene, depths, model="linear", comm=comm)
+        linear = fem.solve(scene, depths=depths, model="linear", comm=comm)
         seconds["linear"] = time.perf_counter() - start
         start = time.perf_counter()
         nonlinear, stopped = _neo_hookean_path(scene, depths, comm, progress)

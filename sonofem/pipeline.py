@@ -80,7 +80,7 @@ def solve_deformation(scene: Scene, *, depth_mm=None, force_n=None, comm=None, p
     import fem  # dolfinx only when a solve is needed
 
     kwargs = {} if comm is None else {"comm": comm}
-    return fem.solve(scene, depth_mm=depth_mm, force_n=force_n, progress=progress, **kwargs)
+    return fem.solve(scene, depths=depth_mm, forces=force_n, progress=progress, **kwargs)
 
 
 def simulate(
@@ -208,7 +208,7 @@ def _wants_force(scene: Scene, force_n) -> bool:
 
 
 def sweep_forces(scene: Scene, forces_n, *, comm=None, progress=None) -> list[Frame]:
-    """Frames at several forces from one solve or load path (:func:`fem.models.solve_forces`).
+    """Frames at several forces from one solve or load path (:func:`fem.solve`).
 
     Linear: depth = force / stiffness of one solve; neo-Hookean (``FEM.Model``): one
     load path through every force's depth.
@@ -234,19 +234,11 @@ def sweep_forces(scene: Scene, forces_n, *, comm=None, progress=None) -> list[Fr
     if positive:
         with warnings.catch_warnings():  # each force's frame checks its own depth
             warnings.filterwarnings("ignore", message=r"min det\(I \+ grad u\)")
-            from fem import models
-            from fem.models import solve_forces  # one linear solve or one load path
+            import fem  # one linear solve or one load path (fem.plan decides which)
 
             kwargs = {} if comm is None else {"comm": comm}
-            name = models.resolve_model(scene)
-            reason = models.linear_only(scene) if name == "auto" else None
-            if reason:  # auto where the neo-Hookean model cannot go: linear, said when needed
-                kwargs["model"] = "linear"
-            solved = dict(zip(positive, solve_forces(scene, positive, progress=progress,
-                                                     **kwargs), strict=True))
-            if reason:
-                models.keep_linear(solved[positive[-1]], reason,
-                                   **{k: v for k, v in kwargs.items() if k == "comm"})
+            solved = dict(zip(positive, fem.solve(scene, forces=positive, progress=progress,
+                                                  **kwargs), strict=True))
     frames = []
     for i, f in enumerate(forces):
         progress(f"frame {i + 1}/{len(forces)}: force {f:g} N")
@@ -299,8 +291,8 @@ def sweep(scene: Scene, depths_mm, *, deform: bool = True, comm=None,
 
             positive = sorted({d for d in depths if d > 0})
             kwargs = {} if comm is None else {"comm": comm}
-            solved = dict(zip(positive, fem.solve_depths(scene, positive, progress=progress,
-                                                         **kwargs), strict=True))
+            solved = dict(zip(positive, fem.solve(scene, depths=positive, progress=progress,
+                                                  **kwargs), strict=True))
     def frame(i):
         d = depths[i]
         progress(f"frame {i + 1}/{len(depths)}: depth {d:g} mm")

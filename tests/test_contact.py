@@ -143,8 +143,8 @@ def test_rocked_probe_touches_with_part_of_its_face():
     # level prescribed face's at the same depth (measured 0.0061 N against 0.0194 N); a
     # coarse mesh (Resolution 2) keeps the test short
     s = scene(ROCK_10, Patch="contact", EdgeRadius=1.0, Resolution=2.0)
-    d = fem.solve(s, depth_mm=0.3, comm=COMM)
-    level = fem.solve(scene(Resolution=2.0), depth_mm=0.3, comm=COMM)
+    d = fem.solve(s, depths=0.3, comm=COMM)
+    level = fem.solve(scene(Resolution=2.0), depths=0.3, comm=COMM)
     assert 0.5 < d.contact_width_mm < 3.0
     assert 0.0 < d.reaction_force_n < 0.5 * level.reaction_force_n
     assert d.max_penetration_mm <= contact.PENETRATION_TOL_MM
@@ -229,9 +229,9 @@ def test_rocked_prescribed_face_holds_the_footprint_on_the_face_plane():
     # at 1 mm (measured 0.0303 N against 0.0647 N; the contact face with 1 mm edges, which
     # does not pull: 0.0397 N)
     s = scene(ROCK_10, Resolution=2.0)
-    d = fem.solve(s, depth_mm=1.0, comm=COMM)
+    d = fem.solve(s, depths=1.0, comm=COMM)
     assert d.contact_model == "prescribed" and d.rounds == 1  # a fixed (bilateral) set
-    level = fem.solve(scene(Resolution=2.0), depth_mm=1.0, comm=COMM)
+    level = fem.solve(scene(Resolution=2.0), depths=1.0, comm=COMM)
     assert 0.0 < d.reaction_force_n < level.reaction_force_n
     assert d.pressure_force_n == pytest.approx(d.support_force_n, rel=1e-8)
 

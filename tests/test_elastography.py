@@ -29,7 +29,7 @@ def solved():
     for name in ("homogeneous", "inclusion"):
         scene = phantoms.load_scene(EXAMPLES / f"thesis_{name}.json")
         scene = replace(scene, fem=replace(scene.fem, model="linear"))  # pinned: base scales
-        out[name] = (scene, fem.solve(scene, depth_mm=DEPTHS[-1]))
+        out[name] = (scene, fem.solve(scene, depths=DEPTHS[-1]))
     return out
 
 

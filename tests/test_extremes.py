@@ -157,8 +157,8 @@ def test_depth_zero_cli_is_bit_identical_to_no_deform(tmp_path):
 def test_micrometre_depth_scales_linearly_to_round_off(thesis_fast):
     # linear model: u(1e-6 mm) = 1e-6 u(1 mm); end to end, the scatterers move by
     # 1e-6 u1(born) up to the round-off of positions ~25 mm: 25 * 2.2e-16 / 1e-6 = 6e-9
-    unit = fem.solve(thesis_fast, depth_mm=1.0, comm=COMM)
-    tiny = fem.solve(thesis_fast, depth_mm=1e-6, comm=COMM)
+    unit = fem.solve(thesis_fast, depths=1.0, comm=COMM)
+    tiny = fem.solve(thesis_fast, depths=1e-6, comm=COMM)
     points = np.array([[12.5, 24.0, 12.5], [12.0, 20.0, 9.0], [13.0, 15.0, 17.0]])
     np.testing.assert_allclose(tiny.displacement_at(points) / 1e-6, unit.displacement_at(points),
                                rtol=1e-12, atol=1e-15)
@@ -176,7 +176,7 @@ def test_ten_mm_into_25_mm_warns_linear_model_out_of_range(thesis_fast):
         frame = pipeline.simulate(thesis_fast, depth_mm=10.0)
     assert frame.deformation.min_jacobian < 0.0
     assert np.isfinite(frame.image.bmode_db).all()  # still an image, never a crash
-    assert fem.solve(thesis_fast, depth_mm=2.5, comm=COMM).min_jacobian > 0.5
+    assert fem.solve(thesis_fast, depths=2.5, comm=COMM).min_jacobian > 0.5
 
 
 # -- the probe at the edge of the block ------------------------------------------------------------

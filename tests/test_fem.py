@@ -316,7 +316,7 @@ def test_min_jacobian_warns_for_deep_push():
 
 
 def test_write_xdmf(tmp_path):
-    d = fem.solve(thesis_scene(preset="fast"), depth_mm=1.5, comm=COMM)
+    d = fem.solve(thesis_scene(preset="fast"), depths=1.5, comm=COMM)
     path = tmp_path / "deformation.xdmf"
     d.write_xdmf(path)
     text = path.read_text()

@@ -51,7 +51,7 @@ def test_footprint_off_the_top_face():
         Probe.from_zone(off, scene.grid)
     wide = replace(scene, fem=replace(scene.fem, footprint_mm=(30.0, 1.0)))
     with pytest.raises(ph.SceneError, match="off the top face"):
-        fem.solve(wide, depth_mm=1.0, comm=COMM)
+        fem.solve(wide, depths=1.0, comm=COMM)
 
 
 def test_probe_not_touching_or_tilted():
@@ -107,7 +107,7 @@ def test_bad_settings_and_missing_load():
     with pytest.raises(ph.SceneError, match="no deformation"):
         fem.solve(replace(scene, indentation_mm=None, force_n=None), comm=COMM)
     with pytest.raises(ph.SceneError, match="not both"):
-        fem.solve(scene, depth_mm=1.0, force_n=1.0, comm=COMM)
+        fem.solve(scene, depths=1.0, forces=1.0, comm=COMM)
 
 
 def test_p1_at_high_nu_warns_locking():

@@ -40,7 +40,7 @@ def test_reference_is_converged():
 
 @pytest.mark.parametrize("name", list(FILES))
 def test_balanced_preset_against_reference(name):
-    d = fem.solve(thesis_scene(FILES[name]), depth_mm=float(REFERENCE["depth_mm"]),
+    d = fem.solve(thesis_scene(FILES[name]), depths=float(REFERENCE["depth_mm"]),
                   comm=MPI.COMM_SELF)
     u = d.displacement_at(REFERENCE[f"{name}_points_mm"])
     err_um = 1e3 * np.linalg.norm(u - REFERENCE[f"{name}_displacement_mm"], axis=1).max()

@@ -396,8 +396,8 @@ def test_empty_geomobj_with_background_is_a_homogeneous_block(breast_dict):
     # physics, so the same force up to the fast mesh's discretisation (its cube refines
     # the mesh differently; measured 0.933 vs 0.926 N, 0.8 %; README: fast ~ +5 % vs
     # the converged 0.88 N)
-    f_block = fem.solve(scene, depth_mm=2.5).reaction_force_n
-    f_cube = fem.solve(parse_scene(homogeneous), depth_mm=2.5).reaction_force_n
+    f_block = fem.solve(scene, depths=2.5).reaction_force_n
+    f_cube = fem.solve(parse_scene(homogeneous), depths=2.5).reaction_force_n
     assert f_block == pytest.approx(f_cube, rel=0.015)
     del block["Grid"]["WeightingObject"]["Background"]
     with pytest.raises(SceneError, match="GeomObj: is empty: .*Background"):
@@ -460,7 +460,7 @@ def test_default_footprint_is_a_linear_array_face(breast_dict):
     # why: the thesis's 12 x 1 mm face at 3 mm crushes the tissue under it (min det 0.28,
     # measured, balanced P2); the 12 x 5 mm face stays linear (0.87)
     data = _thesis(FEM__Footprint=None, FEM__Preset="balanced")
-    wide = fem.solve(parse_scene(data), depth_mm=3.0)
+    wide = fem.solve(parse_scene(data), depths=3.0)
     assert wide.min_jacobian > 0.8
-    thesis = fem.solve(parse_scene(_thesis(FEM__Preset="balanced")), depth_mm=3.0)
+    thesis = fem.solve(parse_scene(_thesis(FEM__Preset="balanced")), depths=3.0)
     assert thesis.min_jacobian < 0.35

@@ -32,13 +32,13 @@ def test_force_sweep_equals_single_force_solves(tmp_path):
     for f, frame in zip([0.05, 0.12], frames[1:], strict=True):
         assert abs(frame.force_n / f - 1.0) < 1e-6
         assert frame.deformation.fem_model == "neo-hookean"
-        single = fem.solve(scene, force_n=f, comm=COMM)
+        single = fem.solve(scene, forces=f, comm=COMM)
         assert abs(frame.depth_mm / single.depth_mm - 1.0) < 1e-5
         assert np.abs(frame.deformation.displacement_at(PTS)
                       - single.displacement_at(PTS)).max() < 1e-6
     # the neo-Hookean block is softer than the linear one here: 0.12 N takes 0.5965 mm
     # (linear 0.5839 mm, measured), the sweep's frames are not scaled copies
-    linear = fem.solve(scene, force_n=0.12, comm=COMM, model="linear")
+    linear = fem.solve(scene, forces=0.12, comm=COMM, model="linear")
     assert frames[2].depth_mm > 1.01 * linear.depth_mm
     assert frames[2].deformation.newton_iterations > frames[1].deformation.newton_iterations
 
@@ -78,10 +78,8 @@ def test_auto_force_sweep_stays_linear_in_range(tmp_path, capsys):
     # FEM.Model auto decides on the linear solution at the strongest force: 0.01 N
     # compresses the small scene by 0.009 < 0.07 -> linear, depth = F / k (exactly
     # proportional), nothing said on stderr; the switch is in the CLI test above
-    from fem.models import solve_forces
-
     scene = ph.load_scene(_small_scene(tmp_path, EdgeRadius=0, Model="auto"))
-    soft = solve_forces(scene, [0.005, 0.01], comm=COMM)
+    soft = fem.solve(scene, forces=[0.005, 0.01], comm=COMM)
     assert [getattr(d, "fem_model", "linear") for d in soft] == ["linear", "linear"]
     assert soft[1].depth_mm == pytest.approx(2.0 * soft[0].depth_mm, rel=1e-12)
     assert 1.0 - soft[1].min_jacobian == pytest.approx(0.009, abs=0.001)

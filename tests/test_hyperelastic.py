@@ -69,7 +69,7 @@ def test_small_depth_equals_linear():
     from fem import models
 
     scene = thesis_scene(preset="fast", edge_radius_mm=0.0)
-    linear = fem.solve(scene, depth_mm=1e-3, comm=COMM, model="linear")
+    linear = fem.solve(scene, depths=1e-3, comm=COMM, model="linear")
     hyper = models.build_hyperelastic(scene, 1e-3, comm=COMM)
     nonlinear = hyper.solve(1e-3)
     hyper.release()
@@ -163,12 +163,12 @@ def test_auto_decision_and_stays_linear_in_range(capsys):
                                                                                pytest.approx(0.05))
     assert models.linear_out_of_range(SimpleNamespace(min_jacobian=0.9))[0] is True
     scene = thesis_scene(preset="fast", model="auto")
-    frames = fem.solve_depths(scene, [0.25, 0.5], comm=COMM)
+    frames = fem.solve(scene, depths=[0.25, 0.5], comm=COMM)
     assert [getattr(f, "fem_model", "linear") for f in frames] == ["linear", "linear"]
     assert 1.0 - frames[1].min_jacobian < models.AUTO_MAX_COMPRESSION
     assert "neo-Hookean" not in capsys.readouterr().err
     with pytest.raises(ph.SceneError, match="FEM.Model"):
-        models.resolve_model(scene, "hyperelastic")
+        fem.make_plan(scene, model="hyperelastic")
 
 
 def _small_scene(tmp_path, **fem_keys):

@@ -30,6 +30,7 @@ FEM_PARTS = (
     "fem/presets.py",
     "fem/evaluation/",
     "fem/mesh/",
+    "fem/plan.py",
     "fem/solvers/",
     "fem/linear/",
     "fem/realtime/",

@@ -197,7 +197,7 @@ def test_turned_30_degrees_converges_with_the_contact_patch():
             s = block_scene(_turn(30), dim=(16.0, 8.0, 16.0), footprint=(6.0, 2.0),
                             Patch=patch, EdgeRadius=1.0, Resolution=resolution,
                             Model="linear", Symmetry=False)
-            forces[patch, resolution] = fem.solve(s, depth_mm=0.5,
+            forces[patch, resolution] = fem.solve(s, depths=0.5,
                                                   comm=MPI.COMM_SELF).reaction_force_n
     assert forces["contact", 1.4] == pytest.approx(forces["contact", 1.0], rel=0.01)
     assert abs(forces["prescribed", 1.4] / forces["prescribed", 1.0] - 1) > 0.02

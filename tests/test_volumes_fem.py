@@ -64,7 +64,7 @@ def test_without_volumes_cells_take_the_midpoint_value():
 
 @pytest.mark.slow
 def test_sphere_as_labels_matches_the_sphere_object(tmp_path):
-    from fem import api
+    import fem
 
     sphere = {"Type": "Sphere", "Name": "ball", "Position": dict(zip("xyz", CENTRE, strict=True)),
               "Size": RADIUS, "Value": 10, "E": 500, "nu": 0.49}
@@ -78,7 +78,7 @@ def test_sphere_as_labels_matches_the_sphere_object(tmp_path):
         ref_scene, lab_scene = parse_scene(ball_scene(sphere)), parse_scene(ball_scene(volume))
     lat, dep = np.meshgrid(np.linspace(-6, 6, 25), np.linspace(0.2, 15, 30))
     pts = ref_scene.zone.probe_to_world(np.stack([lat.ravel(), 0 * lat.ravel(), dep.ravel()], 1))
-    ref, lab = api.solve(ref_scene), api.solve(lab_scene)
+    ref, lab = fem.solve(ref_scene), fem.solve(lab_scene)
     # issue 17's target: same force within 2 %, same zone displacements within 30 um
     # (measured 2026-12-14: +0.12 %, 6.5 um; docs/bench-volumes.md has the voxel sweep)
     assert lab.reaction_force_n == pytest.approx(ref.reaction_force_n, rel=0.02)

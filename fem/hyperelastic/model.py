@@ -30,11 +30,9 @@ from fem.evaluation.lattice import min_jacobian, sample_centroids_mm
 from fem.linear.model import FEM, check_depth, lame_parameters
 from fem.mesh.probe_face import face_gap_mm, footprint_distance_mm, prescribed_depth_mm
 from fem.mesh.volume import Volume
+from fem.plan import MAX_NU
 from fem.solvers.newton import NewtonFailure, NewtonSolver, PathReport, StepReport, walk
 from phantoms.errors import SceneError
-
-MAX_NU = 0.499
-"""P2 displacement only below this Poisson ratio (a mixed u-p form would be needed above)."""
 
 CONTACT_TOL_MM = 1e-6
 """A free top point closer than this (mm) to the face is not yet in contact."""

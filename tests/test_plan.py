@@ -1,0 +1,123 @@
+"""Issue 24: the one model decision, :func:`fem.plan.make_plan`, made before any mesh.
+
+The small scene of tests/test_auto_model.py (10 x 6 x 10 mm, 50 kPa, nu 0.45, 4 x 1 mm
+footprint, ``fast`` preset). Every expected route and refusal follows from the rules of
+README "FEM.Model" (issue 13) and issue 24's defects; none needs a solve.
+"""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import phantoms as ph
+from fem.plan import make_plan
+from tests.conftest import EXAMPLES, ROOT
+from tests.test_auto_model import TURN_30, small
+
+
+def plan_of(depth_mm=1.0, rotation=None, model=None, kind="frame", **fem_keys):
+    return make_plan(ph.parse_scene(small(depth_mm, rotation, **fem_keys)), model=model,
+                     kind=kind)
+
+
+def labelled(tmp_path, nu, **fem_keys):
+    """The small scene with one label (E 50 kPa, ``nu``) filling the block."""
+    np.save(tmp_path / "one.npy", np.ones((20, 12, 20), np.uint8))
+    data = small(1.0, **fem_keys)
+    data["Grid"]["WeightingObject"]["GeomObj"] = [{
+        "Type": "Volume", "Name": "vol", "File": str(tmp_path / "one.npy"),
+        "Spacing": {"x": 0.5, "y": 0.5, "z": 0.5},
+        "Labels": {"1": {"Name": "tissue", "Value": 1, "E": 50, "nu": nu}}}]
+    return ph.parse_scene(data)
+
+
+def test_routes_of_the_model_settings():
+    # default (FEM.Model unset = auto): linear first, the runtime check may switch to P2
+    auto = plan_of()
+    assert (auto.requested, auto.route, auto.may_switch) == ("auto", "auto", True)
+    assert (auto.element.value, auto.nonlinear_element, auto.keep_linear) == ("P2", "P2", None)
+    assert auto.symmetry.value == (True, True)  # centred block, no objects: a quarter model
+    assert plan_of(Model="linear").route == "linear"
+    assert plan_of(model="neo-hookean").route == "neo-hookean"  # --model wins over the scene
+    assert plan_of(Model="neo-hookean", model="linear").route == "linear"
+    # auto where the neo-Hookean model cannot go: linear, with the reason it will say
+    turned = plan_of(rotation=TURN_30, Symmetry=False)
+    assert (turned.route, turned.may_switch) == ("linear", False)  # a turned, level face
+    assert "presses aligned, level probes only" in turned.keep_linear
+    contact = plan_of(Patch="contact", EdgeRadius=1.0)
+    assert contact.route == "contact"
+    assert contact.keep_linear == 'FEM.Patch "contact" is solved with the linear model only'
+    # issue 24 defect 1: P1 under auto keeps the linear model instead of failing later
+    p1 = plan_of(Element="P1")
+    assert (p1.route, p1.element.value) == ("linear", "P1")
+    assert "uses P2 displacement (or TH), not P1" in p1.keep_linear
+    # a real-time probe path is the linear response, and says so for auto
+    path = plan_of(kind="path")
+    assert path.route == "realtime" and "--path keeps the linear model" in path.notes[0]
+    assert plan_of(kind="path", Model="linear").notes == ()
+    assert plan_of(0.0).route == "none"  # no load: the probe rests on the surface, no mesh
+
+
+@pytest.mark.parametrize("keys, model, field", [
+    ({"Element": "P1"}, "neo-hookean", "FEM.Element"),
+    ({"Patch": "contact", "EdgeRadius": 1.0}, "neo-hookean", "FEM.Patch"),
+    ({"Symmetry": False}, "neo-hookean", "FEM.Model"),  # with TURN_30 below
+    ({}, "hyperelastic", "FEM.Model"),
+])
+def test_refused_before_any_mesh_naming_the_field(keys, model, field):
+    rotation = TURN_30 if keys == {"Symmetry": False} else None
+    with pytest.raises(ph.SceneError) as err:
+        plan_of(rotation=rotation, model=model, **keys)
+    assert err.value.field == field
+
+
+def test_force_sweep_of_the_contact_model_is_refused():
+    with pytest.raises(ph.SceneError) as err:
+        plan_of(kind="force-sweep", Patch="contact", EdgeRadius=1.0)
+    assert err.value.field == "--forces"
+
+
+def test_label_materials_choose_the_neo_hookean_element(tmp_path):
+    # issue 24 defect 2: a labelled Volume's nu is read per label (Phantom.materials)
+    assert make_plan(labelled(tmp_path, 0.45), model="neo-hookean").nonlinear_element == "P2"
+    assert make_plan(labelled(tmp_path, 0.4995), model="neo-hookean").nonlinear_element == "TH"
+    with pytest.raises(ph.SceneError) as err:
+        make_plan(labelled(tmp_path, 0.4995, Element="P2"), model="neo-hookean")
+    assert err.value.field == "vol.Labels.1 (tissue).nu"
+
+
+def test_plan_needs_no_dolfinx_and_validate_prints_it():
+    # fem.plan with dolfinx blocked (an import of it raises): the decision needs no mesh
+    code = ("import sys\n"
+            "for m in ('dolfinx', 'petsc4py', 'ufl', 'basix', 'ffcx'): sys.modules[m] = None\n"
+            "import phantoms, fem.plan\n"
+            f"s = phantoms.load_scene({str(EXAMPLES / 'thesis_homogeneous.json')!r})\n"
+            "print(fem.plan.make_plan(s).route)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "auto"
+    out = subprocess.run([sys.executable, "-m", "sonofem.cli", "validate",
+                          str(EXAMPLES / "thesis_homogeneous.json")],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "plan       frame, FEM.Model auto -> auto" in out.stdout
+    assert "  symmetry quarter:" in out.stdout
+
+
+def test_fem_solve_refuses_from_the_plan_without_meshing(monkeypatch):
+    # the refusal comes from the plan: a mesh built first would fail this test
+    import fem.linear.build
+    import fem.models
+
+    def no_mesh(*args, **kwargs):
+        raise AssertionError("a mesh was built before the refusal")
+
+    monkeypatch.setattr(fem.models, "Volume", no_mesh)
+    monkeypatch.setattr(fem.linear.build, "Volume", no_mesh)
+    import fem
+
+    with pytest.raises(ph.SceneError) as err:
+        fem.solve(ph.parse_scene(small(1.0, Element="P1")), model="neo-hookean")
+    assert err.value.field == "FEM.Element"
