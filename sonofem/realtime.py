@@ -255,7 +255,10 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
     Parameters
     ----------
     scene : Scene
-    response : fem.realtime.response.ProbeResponse
+    response : fem.realtime.response.ProbeResponse or fem.reduced.response.ReducedResponse
+        The exact condensed linear response, or the precomputed neo-Hookean one
+        (:func:`sonofem.realtime_reduced.frame_at`; :func:`auto_response` picks by the
+        scene's ``FEM.Model``).
     centre_xz_mm : (2,) float
         Footprint centre (x, z), world mm.
     depth_mm : float
@@ -278,6 +281,10 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
     """
     from fem.realtime.response import PatchDeformation
 
+    if getattr(response, "is_reduced", False):  # the precomputed neo-Hookean response
+        from sonofem import realtime_reduced
+
+        return realtime_reduced.frame_at(scene, response, centre_xz_mm, depth_mm)
     timings = {}
     zone = zone_at(scene, centre_xz_mm)
     start = time.perf_counter()
@@ -317,6 +324,45 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
         deformation=deformation,
         timings_s=timings,
     )
+
+
+def auto_response(scene: Scene, positions_mm, *, max_depth_mm: float, cache_dir=None,
+                  use_cache: bool = True, progress=None, **train):
+    """The response real-time frames use, by the full frame's ``FEM.Model`` rule.
+
+    ``linear``, a pose the neo-Hookean model cannot press (:func:`fem.models.linear_only`),
+    or ``auto`` whose linear solution at ``max_depth_mm`` stays in its range
+    (:func:`fem.models.linear_out_of_range`): the exact condensed linear response
+    (:func:`probe_response`). Otherwise the precomputed neo-Hookean response over the
+    path's slide range (:func:`sonofem.realtime_reduced.reduced_response`; its frames
+    below ``auto``'s switch depth are linear, as the full frame's).
+
+    Parameters
+    ----------
+    scene : Scene
+    positions_mm : sequence
+        Lateral offsets (mm) of the path (see :func:`footprint_centres`).
+    max_depth_mm : float
+        Deepest frame, mm.
+    cache_dir, use_cache
+        Cache folder (default :func:`fem.realtime.cache.cache_dir`) and whether to use it.
+    progress : callable, optional
+        One line per training stage.
+    **train
+        For :func:`fem.reduced.train.train` (``depth_step_mm``, ``spacing_mm``, ...).
+
+    Returns
+    -------
+    fem.realtime.response.ProbeResponse or fem.reduced.response.ReducedResponse
+    """
+    from sonofem import realtime_reduced
+
+    if not realtime_reduced.wants_nonlinear(scene, max_depth_mm):
+        return probe_response(scene, positions_mm, max_depth_mm=max_depth_mm,
+                              cache_dir=cache_dir, use_cache=use_cache)
+    return realtime_reduced.reduced_response(scene, positions_mm, max_depth_mm=max_depth_mm,
+                                             cache_dir=cache_dir, use_cache=use_cache,
+                                             progress=progress, **train)
 
 
 def probe_path_frames(scene: Scene, positions_mm, depth_mm: float, *, response=None,

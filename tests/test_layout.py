@@ -36,6 +36,7 @@ FEM_PARTS = (
     "fem/realtime/",
     "fem/hyperelastic/",
     "fem/models.py",
+    "fem/reduced/",
     "fem/api.py",
     "fem/__init__.py",
 )
@@ -114,3 +115,134 @@ def test_back_import_check_sees_function_level_imports(tmp_path):
     (tmp_path / "fem" / "mesh" / "x.py").write_text(
         "def f():\n    from fem.api import solve\n    from fem import compat\n")
     assert back_imports(tmp_path) == ["fem/mesh/x.py:2 imports fem/api.py (fem/api.py)"]
+
+
+@pytest.mark.parametrize("module", ["fem", "fem.plan", "fem.evaluation",
+                                    "fem.evaluation.deformation", "fem.presets"])
+def test_fem_parts_without_dolfinx(module):
+    # issue 24: the decision and the results need no dolfinx; a meta-path finder raises on
+    # any import of dolfinx (or PETSc, UFL, basix, FFCx), so a hidden import fails here
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('dolfinx', 'petsc4py', 'ufl', 'basix', 'ffcx'):\n"
+        "            raise ImportError(f'{name} is blocked')\n"
+        "sys.meta_path.insert(0, Block())\n"
+        f"import {module}\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"
+
+
+LIBRARY = ("phantoms", "fem", "scatterers", "imaging", "sonofem")
+
+
+def _library_files(root):
+    return sorted(f for p in LIBRARY for f in (root / p).rglob("*.py"))
+
+
+def _module_name(path, root):
+    return path.relative_to(root).with_suffix("").as_posix().replace("/", ".").removesuffix(
+        ".__init__")
+
+
+def top_level_import_graph(root):
+    """{module: set of library modules it imports at module level} (function bodies not)."""
+    files = {_module_name(f, root): f for f in _library_files(root)}
+    graph = {}
+    for name, file in files.items():
+        package = name if file.name == "__init__.py" else name.rpartition(".")[0]
+        deps = set()
+        for node in ast.parse(file.read_text()).body:
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                module = node.module or ""
+                if node.level:
+                    parts = package.split(".")
+                    base = ".".join(parts[: len(parts) - node.level + 1])
+                    module = f"{base}.{module}" if module else base
+                targets = [f"{module}.{a.name}" if f"{module}.{a.name}" in files else module
+                           for a in node.names]
+            else:
+                continue
+            deps |= {t for t in targets if t in files and t != name}
+        graph[name] = deps
+    return graph
+
+
+def import_cycles(graph):
+    """Every cycle of module-level imports, as a list of module names (Tarjan's SCCs > 1)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            scc = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                scc.append(w)
+                if w == v:
+                    break
+            if len(scc) > 1:
+                out.append(sorted(scc))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycle():
+    # module-level imports among the library's modules form no cycle (a package importing
+    # its own submodules in __init__ is not one: the submodule does not import it back)
+    assert import_cycles(top_level_import_graph(ROOT)) == []
+
+
+def test_cycle_check_sees_a_cycle():
+    assert import_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def private_imports(root):
+    """``module: name`` of every ``from x import _name`` across library modules."""
+    out = []
+    for file in _library_files(root):
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                out += [f"{file.relative_to(root).as_posix()}: {node.module}.{a.name}"
+                        for a in node.names if a.name.startswith("_")
+                        and not a.name.startswith("__")]
+    return sorted(out)
+
+
+PRIVATE_IMPORTS_LEFT = {
+    # issue 24's remainder (each to be made public or moved); none may be added
+    "sonofem/output.py: phantoms.atomic._umask",
+}
+
+
+def test_no_private_name_imported_from_another_module():
+    assert set(private_imports(ROOT)) <= PRIVATE_IMPORTS_LEFT
+
+
+MAX_LINES = 600
+LONG_MODULES_LEFT = {"sonofem/bench.py", "fem/linear/contact.py", "fem/realtime/response.py"}
+"""Library modules over :data:`MAX_LINES` today (issue 24's remainder); none may be added."""
+
+
+def test_no_library_module_over_600_lines():
+    long = {f.relative_to(ROOT).as_posix() for f in _library_files(ROOT)
+            if len(f.read_text().splitlines()) > MAX_LINES}
+    assert long <= LONG_MODULES_LEFT, sorted(long - LONG_MODULES_LEFT)

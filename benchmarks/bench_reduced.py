@@ -1,0 +1,240 @@
+"""Benchmark: real-time frames of the default (neo-Hookean) model, reduced response (issue 26).
+
+Trains :mod:`fem.reduced` on a scene (one neo-Hookean load path per training slide,
+every training depth on it), then, at random off-grid poses (slide, depth), compares
+frames of two routes against the full default frame at the same pose
+(``sonofem.pipeline.simulate`` with the scene's ``FEM.Model``, default ``"auto"``):
+
+- **route 2, kept** (:mod:`fem.reduced.response`): tensor-product Lagrange
+  interpolation of the probe-frame snapshots over (slide, depth) (cubic x cubic by
+  default), trilinear on the lattice;
+- **route 1, POD** (here only): the snapshots' proper orthogonal decomposition (SVD,
+  modes kept until the discarded energy is below ``--pod-tol``), coefficients interpolated
+  over (slide, depth) by ``scipy.interpolate.RBFInterpolator`` (thin-plate spline), the
+  same trilinear kernel on the modes.
+
+Errors: largest distance between the deformed positions of the scatterers both frames
+hold, relative force difference, scatterers in one frame only. Then the online frame
+(median over ``--frames`` poses): interpolation weights, field at the scatterers, the rest
+of the scatterer update (steps 2-5), B-mode.
+
+    .venv/bin/python benchmarks/bench_reduced.py --preset balanced --poses 5
+    .venv/bin/python benchmarks/bench_reduced.py --scene examples/thesis_inclusion.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import h5py  # noqa: F401  (before dolfinx: the two must share one HDF5)
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import phantoms  # noqa: E402
+from fem.reduced.cache import reduced_response  # noqa: E402
+from fem.reduced.train import scene_at  # noqa: E402
+from sonofem import pipeline, realtime_reduced  # noqa: E402
+
+
+def _range(text):
+    a, b, step = (float(v) for v in text.split(":"))
+    return np.arange(a, b + 1e-9, step)
+
+
+class PodRoute:
+    """Route 1: POD modes of the snapshots, RBF-interpolated coefficients."""
+
+    def __init__(self, response, tol):
+        from scipy.interpolate import RBFInterpolator
+
+        start = time.perf_counter()
+        X = response.nonlinear.reshape(len(response.nonlinear), -1).astype(np.float64)
+        X = np.nan_to_num(X)
+        gram = X @ X.T
+        lam, vec = np.linalg.eigh(gram)
+        lam, vec = lam[::-1], vec[:, ::-1]
+        energy = np.cumsum(lam) / lam.sum()
+        k = int(np.searchsorted(energy, 1.0 - tol) + 1)
+        modes = (vec[:, :k].T @ X) / np.sqrt(np.maximum(lam[:k], 1e-300))[:, None]
+        coeffs = X @ modes.T  # (S D, k)
+        s, d = np.meshgrid(response.slides_mm, response.depths_mm, indexing="ij")
+        params = np.stack([s.ravel(), d.ravel()], 1)
+        self.k = k
+        self.modes = np.ascontiguousarray(modes.reshape(k, *response.nonlinear.shape[1:]),
+                                          dtype=np.float32)
+        self.q = RBFInterpolator(params, coeffs, kernel="thin_plate_spline")
+        self.f = RBFInterpolator(params, response.force_n.reshape(-1, 1),
+                                 kernel="thin_plate_spline")
+        self.response = response
+        self.seconds = time.perf_counter() - start
+
+    def deformation(self, centre, depth):
+        base = self.response.deformation(centre, depth)
+        s = self.response.offset_of(centre)
+        q = self.q(np.array([[s, depth]]))[0]
+        force = float(self.f([[s, depth]])[0, 0])
+        return replace(base, kind="neo-hookean, POD", reaction_force_n=force,
+                       _snaps=np.arange(self.k, dtype=np.int64), _weights=np.ascontiguousarray(q),
+                       _values=self.modes)
+
+
+class _Timed:
+    """``displacement_at`` with its time summed (the field at the scatterers)."""
+
+    def __init__(self, deformation):
+        self.deformation, self.seconds = deformation, 0.0
+
+    def __call__(self, points):
+        start = time.perf_counter()
+        out = self.deformation.displacement_at(points)
+        self.seconds += time.perf_counter() - start
+        return out
+
+
+def timed_frame(scene, response, centre, depth, route=None):
+    """(frame, parts in s): weights, field, rest of steps 2-5, B-mode."""
+    import imaging
+    import scatterers
+    from sonofem.realtime import zone_at
+
+    start = time.perf_counter()
+    zone = zone_at(scene, centre)
+    dfm = (route or response).deformation(centre, depth)
+    t_w = time.perf_counter() - start
+    field = _Timed(dfm)
+    start = time.perf_counter()
+    scat, zone_def = scatterers.deformed_frame(scene.grid, zone, field, dfm.max_abs_displacement_mm,
+                                               weight=scene.phantom.weight)
+    probe = scat.in_probe_frame(zone_def)
+    t_s = time.perf_counter() - start
+    start = time.perf_counter()
+    imaging.simulate_bmode(probe, scat.amplitudes, width_mm=zone.width_mm, depth_mm=zone.depth_mm,
+                           settings=scene.imaging)
+    t_b = time.perf_counter() - start
+    return (t_w, field.seconds, t_s - field.seconds, t_b), len(scat.positions_mm)
+
+
+def full_frame(scene, centre, depth):
+    sc = scene_at(scene, centre)
+    start = time.perf_counter()
+    frame = pipeline.simulate(sc, depth_mm=depth)
+    return frame, time.perf_counter() - start
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default=str(ROOT / "examples" / "thesis_homogeneous.json"))
+    ap.add_argument("--preset", default="balanced")
+    ap.add_argument("--slides", default="-5:5:1", help="training slides START:STOP:STEP, mm")
+    ap.add_argument("--max-depth", type=float, default=4.5)
+    ap.add_argument("--depth-step", type=float, default=0.5)
+    ap.add_argument("--spacing", type=float, default=0.2, help="lattice spacing, mm")
+    ap.add_argument("--order", default="cubic,cubic")
+    ap.add_argument("--validate", action="store_true", help="also solve the validation paths")
+    ap.add_argument("--poses", type=int, default=5)
+    ap.add_argument("--frames", type=int, default=41)
+    ap.add_argument("--pod-tol", type=float, default=1e-10)
+    ap.add_argument("--seed", type=int, default=26)
+    args = ap.parse_args(argv)
+
+    scene = phantoms.load_scene(args.scene)
+    scene = replace(scene, fem=replace(scene.fem, preset=args.preset))
+    slides = _range(args.slides)
+    print(f"# {Path(args.scene).name}, preset {args.preset}, slides {args.slides} mm, depths "
+          f"0:{args.max_depth}:{args.depth_step} mm, lattice {args.spacing} mm, order {args.order}")
+    print(f"# {platform.node()} {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}, "
+          f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        response = reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
+                                    spacing_mm=args.spacing, order=tuple(args.order.split(",")),
+                                    validate=args.validate, cache_dir=tmp)
+        train_s = time.perf_counter() - start
+        disk = response.timings.get("cache_bytes", 0)
+        start = time.perf_counter()
+        reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
+                         spacing_mm=args.spacing, order=tuple(args.order.split(",")),
+                         validate=args.validate, cache_dir=tmp)
+        warm_s = time.perf_counter() - start
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(f"precompute: {train_s:.1f} s "
+          f"(validation {response.timings.get('validate_s', 0):.1f} s), "
+          f"peak memory {peak / 1e6:.0f} MB (process max RSS), cache file {disk / 1e6:.0f} MB, "
+          f"warm read {warm_s:.2f} s; validated bound {1e3 * response.error_bound_mm:.1f} um / "
+          f"{100 * response.force_error_rel:.2f} %")
+    pod = PodRoute(response, args.pod_tol)
+    print(f"route 1: {pod.k} POD modes of {len(response.nonlinear)} snapshots "
+          f"({pod.seconds:.1f} s, {pod.modes.nbytes / 1e6:.0f} MB)")
+
+    rng = np.random.default_rng(args.seed)
+    s_lo, s_hi = response.slides_mm[0], response.slides_mm[-1]
+    finite = np.isfinite(response.switch_depth_mm)
+    switch = float(np.max(response.switch_depth_mm[finite], initial=0))
+    rows = []
+    print("\n| slide mm | depth mm | full frame s | route | max position um | force % | "
+          "scatterers differing % |\n|---:|---:|---:|---|---:|---:|---:|")
+    for _ in range(args.poses):
+        s = float(rng.uniform(s_lo, s_hi))
+        d = float(rng.uniform(max(switch, 0.25 * args.max_depth), args.max_depth))
+        centre = response.centre_of(s)
+        full, t_full = full_frame(scene, centre, d)
+        for name, route in (("2 snapshots", None), ("1 POD", pod)):
+            frame = realtime_reduced.frame_at(scene, response, centre, d) if route is None else \
+                _frame_with(scene, route, centre, d)
+            r = realtime_reduced.compare_frames(frame, full)
+            rows.append((name, r))
+            print(f"| {s:+.3f} | {d:.3f} | {t_full:.1f} | {name} | "
+                  f"{1e3 * r['max_position_mm']:.1f} | "
+                  f"{100 * r['force_rel']:.3f} | {100 * r['differing_fraction']:.2f} |", flush=True)
+    for name in ("2 snapshots", "1 POD"):
+        rs = [r for n, r in rows if n == name]
+        print(f"route {name}: max over poses {1e3 * max(r['max_position_mm'] for r in rs):.1f} um, "
+              f"{100 * max(r['force_rel'] for r in rs):.3f} % force, "
+              f"{100 * max(r['differing_fraction'] for r in rs):.2f} % scatterers differing")
+
+    print("\n| online frame, median ms | weights | field at scatterers | rest of steps 2-5 | "
+          "B-mode | total | scatterers |\n|---|---:|---:|---:|---:|---:|---:|")
+    poses = [(float(rng.uniform(s_lo, s_hi)), float(rng.uniform(switch, args.max_depth)))
+             for _ in range(args.frames)]
+    shallow = []
+    if finite.all() and switch > 0:
+        shallow = [(s, 0.9 * float(np.interp(s, response.slides_mm, response.switch_depth_mm)))
+                   for s, _ in poses]
+    for name, route, pp in (("neo-Hookean, route 2", None, poses),
+                            ("neo-Hookean, route 1 POD", pod, poses),
+                            ("linear (auto below switch)", None, shallow)):
+        if not pp:
+            continue
+        timed_frame(scene, response, response.centre_of(pp[0][0]), pp[0][1], route)  # warm-up
+        parts, counts = [], []
+        for s, d in pp:
+            p, n = timed_frame(scene, response, response.centre_of(s), d, route)
+            parts.append(p)
+            counts.append(n)
+        med = 1e3 * np.median(np.array(parts), axis=0)
+        tot = 1e3 * np.median(np.array(parts).sum(1))
+        print(f"| {name} | {med[0]:.2f} | {med[1]:.2f} | {med[2]:.2f} | {med[3]:.2f} | {tot:.1f} | "
+              f"{int(np.median(counts))} |")
+    print(f"# load at the end {os.getloadavg()[0]:.1f}")
+
+
+def _frame_with(scene, route, centre, depth):
+    """A frame from the POD route (route 1): the module's frame with its deformation swapped."""
+    class _R:
+        def deformation(self, c, d):
+            return route.deformation(c, d)
+    return realtime_reduced.frame_at(scene, _R(), centre, depth)
+
+
+if __name__ == "__main__":
+    main()

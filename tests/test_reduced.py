@@ -1,0 +1,187 @@
+"""The precomputed neo-Hookean real-time response (issue 26, :mod:`fem.reduced`).
+
+One small fast scene (tests/test_auto_model.py's: a 10 x 6 x 10 mm block, 50 kPa,
+nu 0.45, a 4 x 1 mm footprint with the default 5 mm rounded face, ``fast``), trained
+over slides -1, 0, 1 mm x depths 0 .. 1.5 mm every 0.25 mm, lattice 0.25 mm, with its
+two validation paths (slides -0.5 and 0.5 mm). Its ``auto`` switch depth is about
+0.40 mm (the linear compression reaches fem.models.AUTO_MAX_COMPRESSION there; measured
+0.399-0.403 mm across the slides), so frames below it are linear and above it
+neo-Hookean, as the full default frame's.
+"""
+
+import numpy as np
+import pytest
+
+import phantoms as ph
+from fem.reduced import cache as reduced_cache
+from fem.reduced.response import stencil
+from fem.reduced.train import scene_at, train
+from phantoms import SceneError
+from sonofem import pipeline, realtime, realtime_reduced
+from tests.test_auto_model import small
+
+SLIDES_MM = (-1.0, 0.0, 1.0)
+MAX_DEPTH_MM = 1.5
+GOAL_MM, GOAL_FORCE = 0.050, 0.01  # issue 26's goal: 50 um (max scatterer position), 1 % force
+
+
+def small_scene():
+    return ph.parse_scene(small(1.0))
+
+
+@pytest.fixture(scope="module")
+def response():
+    return train(small_scene(), SLIDES_MM, MAX_DEPTH_MM, depth_step_mm=0.25, spacing_mm=0.25,
+                 validate=True, progress=lambda text: None)
+
+
+def full_default_frame(scene, centre, depth):
+    return pipeline.simulate(scene_at(scene, centre), depth_mm=depth)
+
+
+def test_stencil_is_exact_for_cubics():
+    # analytic: 4-point Lagrange interpolation reproduces any cubic; 2-point any line
+    nodes = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5])
+    for x in (0.1, 0.74, 1.3, 2.41):
+        idx, w = stencil(nodes, x, "cubic")
+        assert w.sum() == pytest.approx(1.0, abs=1e-14)
+        assert w @ (nodes[idx] ** 3 - 2 * nodes[idx]) == pytest.approx(x ** 3 - 2 * x, abs=1e-12)
+        idx, w = stencil(nodes, x, "linear")
+        assert len(idx) == 2 and w @ (3 * nodes[idx] + 1) == pytest.approx(3 * x + 1, abs=1e-13)
+    idx, w = stencil(nodes, 1.5, "cubic")
+    assert w[idx == 3] == 1.0 and np.count_nonzero(w) == 1  # on a node: that snapshot alone
+
+
+def test_kernel_is_exact_for_linear_fields():
+    # analytic: trilinear interpolation reproduces an affine field; NaN off the lattice
+    from fem.reduced.response import _kernel
+
+    blend = _kernel().blend  # numba's import, its DeprecationWarning silenced there
+
+    rng = np.random.default_rng(0)
+    origin, step, shape = np.array([-1.0, 0.0, -2.0]), np.array([0.25, 0.5, 0.2]), (9, 7, 21)
+    axes = [origin[a] + step[a] * np.arange(shape[a]) for a in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    A = rng.normal(size=(3, 3))
+    values = np.stack([grid @ A.T, 2 * grid @ A.T + 1.0]).astype(np.float32)
+    pts = origin + (step * (np.array(shape) - 1)) * rng.random((200, 3))
+    pts[0] = [10.0, 0.0, 0.0]
+    out = np.empty_like(pts)
+    blend(values, origin, 1 / step, pts, np.array([0, 1]), np.array([0.25, 0.5]), out)
+    expect = 0.25 * pts @ A.T + 0.5 * (2 * pts @ A.T + 1.0)
+    assert np.isnan(out[0]).all()
+    np.testing.assert_allclose(out[1:], expect[1:], atol=2e-5)  # float32 snapshots
+
+
+@pytest.mark.parametrize("seed", [0])
+def test_off_grid_frames_match_the_full_default_frame(response, seed):
+    # 5 random off-grid poses plus one below auto's switch depth: the reduced frame against
+    # pipeline.simulate with FEM.Model auto at the same pose. Goal: issue 26 (50 um, 1 %,
+    # the same scatterers within 1 %). Measured on this scene: 2-9 um, <= 0.4 % force,
+    # 0-0.5 % of the scatterers differing (benchmarks/bench_reduced.py on the thesis scene
+    # is in docs/bench-realtime.md).
+    scene = small_scene()
+    rng = np.random.default_rng(seed)
+    poses = [(float(rng.uniform(-1, 1)), float(rng.uniform(0.45, MAX_DEPTH_MM)))
+             for _ in range(5)] + [(0.3, 0.2)]
+    for s, d in poses:
+        assert not np.isclose(np.asarray(SLIDES_MM), s).any()  # off the training grid
+        centre = response.centre_of(s)
+        frame = realtime.frame_at(scene, response, centre, d)  # dispatches on the response
+        full = full_default_frame(scene, centre, d)
+        assert frame.deformation.fem_model == getattr(full.deformation, "fem_model", "linear")
+        assert frame.deformation.kind.endswith("reduced")
+        r = realtime_reduced.compare_frames(frame, full)
+        assert r["max_position_mm"] <= GOAL_MM, (s, d, r)
+        assert r["force_rel"] <= GOAL_FORCE, (s, d, r)
+        assert r["differing_fraction"] <= 0.01, (s, d, r)
+        assert r["common"] > 400
+        # the recorded bound was validated at the midpoints between training nodes
+        assert frame.deformation.error_bound_mm == response.error_bound_mm
+    assert 0 < response.error_bound_mm <= GOAL_MM
+    assert 0 < response.force_error_rel <= GOAL_FORCE
+
+
+def test_frames_at_training_poses_are_the_training_solves(response):
+    # at a training node the interpolation is that snapshot alone: the full frame to the
+    # lattice's trilinear interpolation (0.25 mm spacing; measured 2-5 um on this scene)
+    scene = small_scene()
+    centre = response.centre_of(1.0)
+    frame = realtime.frame_at(scene, response, centre, 1.0)
+    full = full_default_frame(scene, centre, 1.0)
+    # the same model and mesh, another load path (stops 0.25 .. 1.5 mm vs 1 mm): equal to
+    # the Newton and contact-set tolerances
+    assert frame.force_n == pytest.approx(full.force_n, rel=1e-3)
+    assert realtime_reduced.compare_frames(frame, full)["max_position_mm"] < 0.02
+
+
+def test_poses_outside_the_envelope_are_refused(response):
+    scene = small_scene()
+    with pytest.raises(SceneError, match=r"slide 1.5 mm is outside the -1 \.\. 1 mm"):
+        realtime.frame_at(scene, response, response.centre_of(1.5), 1.0)
+    with pytest.raises(SceneError, match=r"depth 1.6 mm is outside the 0 \.\. 1.5 mm"):
+        realtime.frame_at(scene, response, response.centre_of(0.0), 1.6)
+    c = np.array(response.centre_of(0.0))
+    c[1 if response.lateral_axis == 0 else 0] += 0.5  # across the slide line
+    with pytest.raises(SceneError, match="lateral axis only"):
+        realtime.frame_at(scene, response, tuple(c), 1.0)
+
+
+def test_depth_zero_is_the_reference_frame(response):
+    scene = small_scene()
+    frame = realtime.frame_at(scene, response, response.centre_of(0.4), 0.0)
+    ref = pipeline.simulate(scene_at(scene, response.centre_of(0.4)), deform=False, depth_mm=0.0)
+    assert frame.force_n == 0.0
+    np.testing.assert_array_equal(frame.scatterers.positions_mm, ref.scatterers.positions_mm)
+
+
+def test_auto_rule_picks_the_response():
+    # linear compression of this scene: 0.0085 at 0.05 mm, 0.207 at 1 mm
+    # (tests/test_auto_model.py), either side of fem.models.AUTO_MAX_COMPRESSION 0.07
+    scene = small_scene()
+    assert not realtime_reduced.wants_nonlinear(scene, 0.05)
+    assert realtime_reduced.wants_nonlinear(scene, 1.0)
+    linear = ph.parse_scene(small(1.0, Model="linear"))
+    assert not realtime_reduced.wants_nonlinear(linear, 1.0)
+
+
+def test_cache_round_trip_and_damaged_entries_are_trained_again(tmp_path):
+    scene = small_scene()
+    lines = []
+    kwargs = dict(depth_step_mm=0.5, spacing_mm=0.5, validate=False, cache_dir=tmp_path,
+                  progress=lines.append)
+    first = reduced_cache.reduced_response(scene, [0.0], 1.0, **kwargs)
+    (path,) = tmp_path.glob("reduced_response_*.h5")
+    again = reduced_cache.reduced_response(scene, [0.0], 1.0, **kwargs)
+    assert "cache_read_s" in again.timings and not any("training path" in t for t in lines[3:])
+    np.testing.assert_array_equal(again.nonlinear, first.nonlinear)
+    np.testing.assert_array_equal(again.force_n, first.force_n)
+    # truncated: a miss, trained again and rewritten (never read)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 3])
+    lines.clear()
+    rebuilt = reduced_cache.reduced_response(scene, [0.0], 1.0, **kwargs)
+    assert any("unreadable or foreign" in t for t in lines)
+    assert any("training path 1/1" in t for t in lines)
+    assert "cache_read_s" not in rebuilt.timings
+    np.testing.assert_allclose(rebuilt.nonlinear, first.nonlinear, atol=1e-6)
+    assert reduced_cache.load_entry(path, first.key) is not None  # rewritten whole
+    # a foreign file under the name (another key inside): not read
+    other = reduced_cache.reduced_response(ph.parse_scene(small(1.0, Model="neo-hookean")),
+                                           [0.0], 1.0, **kwargs)
+    (other_path,) = [p for p in tmp_path.glob("reduced_response_*.h5") if p != path]
+    path.write_bytes(other_path.read_bytes())
+    assert reduced_cache.load_entry(path, first.key) is None
+    # a changed scene is a new key
+    assert other.key != first.key
+
+
+def test_training_is_refused_where_the_neo_hookean_model_cannot_press():
+    turned = ph.parse_scene(small(1.0, rotation=[{"Angle": -90, "Axis": {"x": 0, "y": 0, "z": 1}},
+                                                 {"Angle": 30, "Axis": {"x": 0, "y": 1, "z": 0}}]))
+    with pytest.raises(SceneError, match="neo-Hookean model"):
+        train(turned, [0.0], 1.0)
+    with pytest.raises(SceneError, match="maximum depth"):
+        train(small_scene(), [0.0], 5.9)
+    with pytest.raises(SceneError, match="above the budget"):
+        train(small_scene(), [0.0], 1.0, budget={"bytes": 1000}, progress=lambda t: None)
