@@ -652,35 +652,3 @@ def build(scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD, patch=None,
     element = settings.element or "P2"
     return ContactFEM(volume, edge_radius_mm=radius, element=element,
                       patch=patch or "contact", gap=gap, contact=r.contact)
-
-
-def solve(scene, *, depth_mm=None, force_n=None, comm=MPI.COMM_WORLD, progress=None,
-          patch=None):
-    """The contact deformation of a scene at a depth (mm) or a push force (N).
-
-    ``patch`` ``"prescribed"``: the tilted face's plane imposed on the footprint (what
-    ``FEM.Patch "prescribed"`` means for a tilted probe); default ``"contact"``.
-    """
-    if depth_mm is None:
-        reach = 0.95 * float(scene.grid.dimension_mm[1])
-        model = build(scene, min(reach, 5.0), comm=comm, patch=patch)
-        try:
-            return model.solve_force(float(np.asarray(force_n)), progress=progress,
-                                     max_depth_mm=reach)
-        finally:
-            model.release()
-    model = build(scene, float(depth_mm), comm=comm, patch=patch)
-    try:
-        return model.solve(float(depth_mm), progress=progress)
-    finally:
-        model.release()
-
-
-def solve_depths(scene, depths_mm, *, comm=MPI.COMM_WORLD, progress=None, patch=None):
-    """Contact deformations at several depths on one mesh (one solve per depth)."""
-    depths = [float(d) for d in depths_mm]
-    model = build(scene, max(depths), comm=comm, patch=patch)
-    try:
-        return [model.solve(d, progress=progress) for d in depths]
-    finally:
-        model.release()
