@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -43,7 +44,13 @@ import numpy as np
 from phantoms.atomic import atomic_path
 from phantoms.zone import AcquisitionZone
 from scatterers.model import Scatterers
-from scatterers.textformat import BLOCK_ROWS, check_precision, format_row, iter_table_text
+from scatterers.textformat import (
+    BLOCK_ROWS,
+    check_precision,
+    format_block_bytes,
+    format_row,
+    iter_table_text,
+)
 
 TEXT_MODES = ("RAW", "PROJECTED", "SPACE")
 BINARY_MODES = ("NPZ", "HDF5")
@@ -186,15 +193,7 @@ def write(
     if mode in BINARY_MODES:
         _write_binary(path, scatterers, zone, mode)
         return path
-    header = ""
-    if mode in ("SPACE", "PROJECTED"):
-        if grid_dimension_mm is None:
-            raise ValueError(f"{mode} output needs grid_dimension_mm (the Grid Dimension, mm)")
-        dims = np.asarray(grid_dimension_mm, float).reshape(3)
-        corners = element_box_corners(zone)
-        lines = [mode[0].lower(), format_row(dims, precision), str(N_ELEMENT_BOXES)]
-        lines += [format_row(c, precision) for c in corners]
-        header = "\n".join(lines) + "\n"
+    header = _text_header(zone, mode, grid_dimension_mm, precision)
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write(header)
@@ -205,14 +204,85 @@ def write(
     return path
 
 
+def _text_header(zone: AcquisitionZone, mode: str, grid_dimension_mm, precision: str) -> str:
+    """SCUS's SPACE / PROJECTED header (module docstring); empty for RAW."""
+    if mode not in ("SPACE", "PROJECTED"):
+        return ""
+    if grid_dimension_mm is None:
+        raise ValueError(f"{mode} output needs grid_dimension_mm (the Grid Dimension, mm)")
+    dims = np.asarray(grid_dimension_mm, float).reshape(3)
+    corners = element_box_corners(zone)
+    lines = [mode[0].lower(), format_row(dims, precision), str(N_ELEMENT_BOXES)]
+    lines += [format_row(c, precision) for c in corners]
+    return "\n".join(lines) + "\n"
+
+
+def write_chunks(
+    path,
+    chunks: Iterable[tuple[np.ndarray, np.ndarray]],
+    zone: AcquisitionZone,
+    mode: str,
+    *,
+    grid_dimension_mm=None,
+    precision: str = "scus",
+) -> tuple[Path, int]:
+    """Write a text file (RAW, PROJECTED, SPACE) from chunks of scatterers, as they come.
+
+    The same text as :func:`write` of the chunks joined, in memory of one chunk:
+    ``sonofem scatterers`` streams :func:`scatterers.iter_chunks` through it.
+
+    Parameters
+    ----------
+    path : str or Path
+    chunks : iterable of ((K, 3) ndarray, (K,) ndarray)
+        World positions (mm) and amplitudes of consecutive scatterers.
+    zone, mode, grid_dimension_mm, precision
+        As in :func:`write` (text modes only).
+
+    Returns
+    -------
+    (Path, int)
+        The path written and the number of scatterers.
+    """
+    path = Path(path)
+    mode = _mode(mode, path)
+    if mode not in TEXT_MODES:
+        raise ValueError(f"write_chunks writes the text modes {', '.join(TEXT_MODES)}, not {mode}")
+    check_precision(precision)
+    header = _text_header(zone, mode, grid_dimension_mm, precision).encode()
+    count = 0
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(header)
+            for positions, amplitudes in chunks:
+                for start in range(0, len(amplitudes), BLOCK_ROWS):
+                    rows = slice(start, start + BLOCK_ROWS)
+                    table = _table(positions[rows], amplitudes[rows], zone, mode)
+                    f.write(format_block_bytes(table, precision))
+                count += len(amplitudes)
+    return path, count
+
+
+def _table(positions: np.ndarray, amplitudes: np.ndarray, zone: AcquisitionZone,
+           mode: str) -> np.ndarray:
+    """(K, 4) table of scatterers (world mm, amplitudes) as the text ``mode`` writes them."""
+    table = np.empty((len(amplitudes), 4))
+    table[:, 3] = amplitudes
+    if mode == "SPACE":
+        table[:, :3] = positions
+        return table
+    probe = zone.world_to_probe(positions)  # lateral, elevation, depth
+    if mode == "RAW":
+        np.negative(probe[:, 0], out=table[:, 0])
+        table[:, 1:3] = probe[:, 1:3]
+    else:
+        table[:, :3] = probe[:, ::-1]
+    return table
+
+
 def _rows(scatterers: Scatterers, zone: AcquisitionZone, mode: str, rows: slice) -> np.ndarray:
     """(K, 4) table of a block of scatterers as the text ``mode`` writes them."""
-    amplitudes = scatterers.amplitudes[rows]
-    if mode == "SPACE":
-        return np.column_stack([scatterers.positions_mm[rows], amplitudes])
-    lateral, elevation, depth = zone.world_to_probe(scatterers.positions_mm[rows]).T
-    columns = [-lateral, elevation, depth] if mode == "RAW" else [depth, elevation, lateral]
-    return np.column_stack([*columns, amplitudes])
+    return _table(scatterers.positions_mm[rows], scatterers.amplitudes[rows], zone, mode)
 
 
 def _write_binary(path: Path, scatterers: Scatterers, zone: AcquisitionZone, mode: str) -> None:

@@ -60,6 +60,20 @@ def iter_table_text(table: np.ndarray, precision: str = "scus") -> Iterator[str]
         yield (row * len(block)) % tuple(block.ravel().tolist())
 
 
+def format_block_bytes(table: np.ndarray, precision: str = "scus") -> bytes:
+    """ASCII bytes of the rows of ``table`` (at most :data:`BLOCK_ROWS` rows: one ``%`` call).
+
+    The same characters as :func:`iter_table_text`; formatting into ``bytes`` is ~8 %
+    cheaper than into ``str`` and needs no encoding on the way to the file.
+    """
+    spec = _SPEC[check_precision(precision)].encode()
+    table = np.asarray(table, dtype=np.float64)
+    if table.ndim != 2:
+        raise ValueError(f"expected a 2-D table of numbers, got shape {table.shape}")
+    row = b" ".join([spec] * table.shape[1]) + b"\n"
+    return (row * len(table)) % tuple(table.ravel().tolist())
+
+
 def format_table(table: np.ndarray, precision: str = "scus") -> str:
     """The whole text of :func:`iter_table_text` as one string."""
     return "".join(iter_table_text(table, precision))

@@ -177,12 +177,22 @@ def _cmd_sweep(args) -> int:
                  "(precomputed probe response, cached)")
         from fem.plan import make_plan
 
-        if rank == 0 and depth > 0:  # the plan says when --path is not the asked model
+        response = None
+        if scene.fem.model == "neo-hookean" and depth > 0:  # issue 26: the reduced response
+            from sonofem import realtime_reduced
+
+            if rank == 0:
+                print("sonofem: FEM.Model neo-hookean: --path uses the precomputed neo-Hookean "
+                      "response (fem.reduced: trained once, cached)", file=sys.stderr)
+            response = realtime._rank_zero_first(comm, lambda: realtime_reduced.reduced_response(
+                scene, positions, max_depth_mm=depth, progress=progress))
+        elif rank == 0 and depth > 0:  # the plan says when --path is not the asked model
             for note in make_plan(scene, kind="path").notes:
                 print(f"sonofem: {note}", file=sys.stderr)
         # the response is serial (rank 0 builds it, the others read its cache); the frames
         # are shared among the ranks
-        frames = realtime.probe_path_frames(scene, positions, depth, comm=comm)
+        frames = realtime.probe_path_frames(scene, positions, depth, response=response,
+                                            comm=comm)
         if rank != 0:
             return 0
     else:
@@ -258,21 +268,9 @@ def _cmd_elastography(args) -> int:
 
 
 def _cmd_scatterers(args) -> int:
-    import scatterers
-    from sonofem.output import check_output_file, write_failed
+    from sonofem.scatterers_command import run
 
-    scene = _scene(args)
-    mode = args.mode or scene.outfile.mode
-    path = Path(args.output or scene.outfile.name)
-    check_output_file(path, overwrite=args.overwrite)  # before the extraction
-    scat = scatterers.extract(scene.grid, scene.zone, weight=scene.phantom.weight)
-    try:
-        scatterers.write(path, scat, scene.zone, mode,
-                         grid_dimension_mm=scene.grid.dimension_mm, precision=args.precision)
-    except OSError as exc:  # disk full, or the folder changed since the check
-        raise write_failed(path, exc) from None
-    print(f"{len(scat)} scatterers -> {path} ({mode})")
-    return 0
+    return run(args)
 
 
 def _cmd_bench(args) -> int:
@@ -384,24 +382,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="truth only: skip the speckle tracker (no pymust needed)")
     p.set_defaults(func=_cmd_elastography)
 
+    from sonofem.scatterers_command import add_arguments as scatterers_arguments
+
     p = sub.add_parser("scatterers", help="SCUS's job alone: the zone's scatterers to a file")
-    p.add_argument("scene", help="scene JSON file")
-    p.add_argument("-o", "--output", help="output file (default: the scene's OutFile.Name)")
-    p.add_argument(
-        "--mode",
-        choices=("RAW", "PROJECTED", "SPACE", "NPZ", "HDF5"),
-        help="override the scene's OutFile.Mode",
-    )
-    p.add_argument(
-        "--precision",
-        choices=("scus", "full"),
-        default="scus",
-        help="text files: scus = 6 significant digits as SCUS writes (default), full = 17 (exact)",
-    )
-    p.add_argument("--overwrite", action="store_true", help="replace an existing file")
-    p.add_argument("--force", action=_DeprecatedForce, nargs="?", default=None,
-                   help="deprecated name of --overwrite")
-    p.add_argument("--lenient", action="store_true", help=lenient_help)
+    scatterers_arguments(p)
     p.set_defaults(func=_cmd_scatterers)
 
     p = sub.add_parser("bench", help="speed-accuracy table and Pareto plot of the FEM settings")
@@ -429,7 +413,13 @@ def _report_warnings(caught) -> None:
 
 def main(argv=None) -> int:
     """Entry point of the ``sonofem`` console script."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["scatterers"]:  # SCUS's job: none of the other commands' parsers/imports
+        from sonofem.scatterers_command import build_parser as scatterers_parser
+
+        args = scatterers_parser().parse_args(argv[1:])
+    else:
+        args = build_parser().parse_args(argv)
     if hasattr(args, "depths"):
         args.depths_given = args.depths is not None
         args.depths = args.depths or "0:4.5:0.5"
