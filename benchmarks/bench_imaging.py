@@ -12,6 +12,11 @@ size (12 x 15 mm, 120 x 150 px) and at 4x that size (24 x 30 mm, 240 x 300 px:
 ``--probe L11-5v`` times the depth-dependent beam of that probe instead (issue 14,
 transmit focus at mid-zone; same target), after a first call that compiles the
 numba kernel (or loads it from its cache).
+
+``--scanner`` (issue 30; implies ``--probe L11-5v`` unless given) times, alternated
+call by call on the same 160k scatterers at the thesis size, the single focus at
+mid-zone without TGC and ``TGC "auto"`` with two focal zones (5 and 10 mm), and
+prints both medians and their ratio. Target: <= 60 ms with TGC and two zones.
 """
 
 from __future__ import annotations
@@ -58,12 +63,52 @@ def time_one(width, depth, settings, n, repeats, rng):
     return image, times
 
 
+def scanner(probe, repeats, rng):
+    """Single focus, no TGC against TGC "auto" + two focal zones, alternated (ms)."""
+    width, depth, nx, nz = SIZES["thesis 12x15 mm, 120x150 px"]
+    n = 160_000
+    positions = np.column_stack([rng.uniform(-width / 2, width / 2, n),
+                                 rng.uniform(-0.5, 0.5, n), rng.uniform(0.0, depth, n)])
+    amplitudes = rng.standard_normal(n)
+    base = settings_for_probe(probe, ImagingSettings(pixels_lateral=nx, pixels_axial=nz))
+    cases = {"single focus (mid-zone), no TGC": base,
+             'TGC "auto", focal zones 5 + 10 mm': settings_for_probe(
+                 probe, base, tgc="auto", transmit_focus_mm=(5.0, 10.0))}
+    times = {k: [] for k in cases}
+    for s in cases.values():  # warm-up: beam tables, numba kernel
+        imaging.simulate_bmode(positions, amplitudes, width_mm=width, depth_mm=depth, settings=s)
+    for _ in range(repeats):
+        for name, s in cases.items():
+            start = time.perf_counter()
+            imaging.simulate_bmode(positions, amplitudes, width_mm=width, depth_mm=depth,
+                                   settings=s)
+            times[name].append(time.perf_counter() - start)
+    print(f"| {probe}, thesis 12x15 mm, 160,000 scatterers | median ms | min ms |")
+    print("|---|---:|---:|")
+    medians = []
+    for name, t in times.items():
+        medians.append(statistics.median(t))
+        print(f"| {name} | {medians[-1] * 1e3:.1f} | {min(t) * 1e3:.1f} |")
+    ratios = [b / a for a, b in zip(*times.values(), strict=True)]
+    print(f"\nratio (zones + TGC / single), median of paired calls: "
+          f"{statistics.median(ratios):.3f}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--probe", default=None, help="e.g. L11-5v: the depth-dependent beam")
+    parser.add_argument("--scanner", action="store_true",
+                        help='TGC "auto" + two focal zones against a single focus (issue 30)')
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
+    if args.scanner:
+        print(f"machine: {os.cpu_count()} CPUs, {cpu_model()}; numpy {np.__version__}, "
+              f"python {platform.python_version()}; repeats {args.repeats}; load average "
+              f"{os.getloadavg()[0]:.1f}")
+        print()
+        scanner(args.probe or "L11-5v", args.repeats, rng)
+        return
     print(f"machine: {os.cpu_count()} CPUs, {cpu_model()}; numpy {np.__version__}, "
           f"python {platform.python_version()}; repeats {args.repeats}; "
           f"PSF: {args.probe or 'default (fixed Gaussian)'}")
