@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+import multiprocessing
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -61,18 +64,29 @@ def run(args) -> int:
         progress(f"FEM.Model {scene.fem.model}: the live view serves what the real-time "
                  "response computes (see docs/live.md)")
 
+    prepared = {}
+
     def prepare():
         try:
-            return precompute_estimate(scene, plan)
+            prepared.update(precompute_estimate(scene, plan))
+            return prepared
         except SceneError as exc:
             raise SceneError(f"{exc}{FULL_FRAME_HINT}") from None
 
+    child = {}
+
     def build():
         try:
+            if not prepared.get("cached"):  # in a child process: it writes the cache entry
+                for text in precompute_in_process(scene, plan, child):
+                    print(f"sonofem: warning: {text}", file=sys.stderr, flush=True)
             return realtime.probe_response(scene, plan.slide_mm, max_depth_mm=plan.max_depth_mm)
         except SceneError as exc:
             raise SceneError(f"{exc}{FULL_FRAME_HINT}") from None
 
+    # Ctrl-C is how the server stops: take it even where the shell ignores SIGINT (a job
+    # started in the background), so the command behaves the same everywhere
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     info = {"state": "starting"}
     try:
         asyncio.run(server.serve(scene, plan, host=args.host, port=args.port,
@@ -80,6 +94,7 @@ def run(args) -> int:
                                  build=build, progress=progress, info=info))
     except KeyboardInterrupt:
         if info["state"] != "ready":
+            stop_child(child.get("process"))
             print("sonofem live: interrupted during the precompute; nothing was written (the "
                   "cache only ever holds complete responses)", file=sys.stderr, flush=True)
             sys.stdout.flush()
@@ -88,3 +103,69 @@ def run(args) -> int:
         frames = state.frames if state is not None else 0
         print(f"sonofem live: stopped ({frames} frames)", file=sys.stderr, flush=True)
     return 0
+
+
+def precompute_in_process(scene, plan, child: dict) -> list[str]:
+    """Build the probe response into the disk cache in a child process; its warnings.
+
+    A child, not a thread: the factorisation and solves hold the interpreter lock for
+    seconds at a time, which would stall the server (the page's progress, ``/status``);
+    and a Ctrl-C can stop it (:func:`stop_child`) without waiting for the solves.
+
+    Raises
+    ------
+    phantoms.SceneError
+        The child's, with its message.
+    RuntimeError
+        When the child died (its traceback is on stderr).
+    """
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads and MPI
+    receive, send = ctx.Pipe(duplex=False)
+    process = ctx.Process(target=precompute_in_child, args=(scene, plan, send), daemon=True,
+                          name="sonofem-live-precompute")
+    process.start()
+    child["process"] = process
+    send.close()
+    try:
+        kind, value = receive.recv()
+    except EOFError:
+        process.join()
+        raise RuntimeError(f"the precompute process stopped (exit {process.exitcode}); its "
+                           "error is printed above") from None
+    process.join()
+    if kind == "error":
+        raise SceneError(value)
+    return value
+
+
+def stop_child(process, timeout_s: float = 5.0) -> None:
+    """Interrupt a precompute child (its cache write then removes its temporary file)."""
+    if process is None:
+        return
+    process.join(0.5)  # a terminal's Ctrl-C reached the child too: it is stopping
+    if not process.is_alive():
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(process.pid, signal.SIGINT)
+    process.join(timeout_s)
+    if process.is_alive():  # inside a long solve: nothing is written before its end
+        process.terminate()
+        process.join(timeout_s)
+
+
+def precompute_in_child(scene, plan, conn) -> None:
+    """The child's side of :func:`precompute_in_process`: ``("ok", warnings)`` or an error."""
+    import warnings
+
+    from sonofem import realtime
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            realtime.probe_response(scene, plan.slide_mm, max_depth_mm=plan.max_depth_mm)
+        except SceneError as exc:
+            conn.send(("error", str(exc)))
+            return
+        except KeyboardInterrupt:
+            return
+    conn.send(("ok", list(dict.fromkeys(str(w.message) for w in caught))))
