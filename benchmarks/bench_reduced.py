@@ -145,6 +145,8 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=41)
     ap.add_argument("--pod-tol", type=float, default=1e-10)
     ap.add_argument("--seed", type=int, default=26)
+    ap.add_argument("--budget-s", type=float, default=3600.0,
+                    help="training time budget, s (the module's default is 600 s)")
     args = ap.parse_args(argv)
 
     scene = phantoms.load_scene(args.scene)
@@ -158,7 +160,8 @@ def main(argv=None):
         start = time.perf_counter()
         response = reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
                                     spacing_mm=args.spacing, order=tuple(args.order.split(",")),
-                                    validate=args.validate, cache_dir=tmp)
+                                    validate=args.validate, cache_dir=tmp,
+                                    budget={"seconds": args.budget_s})
         train_s = time.perf_counter() - start
         disk = response.timings.get("cache_bytes", 0)
         start = time.perf_counter()

@@ -29,12 +29,19 @@ def load_entry(path, key: str) -> ReducedResponse | None:
         return None
 
 
-def reduced_response(scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
-                     spacing_mm=0.1, order=("cubic", "cubic"), validate=True, cache_dir=None,
+DEPTH_STEPS = 6
+"""Training depths at least (the default depth step is ``min(0.5 mm, max depth / 6)``): on
+the small test scene a 1 mm path trained every 0.5 mm was 45 um and 6.6 % (force) off its
+validation paths, every 0.25 mm 9 um and 0.4 % (tests/test_reduced.py)."""
+
+
+def reduced_response(scene, slides_mm, max_depth_mm: float, *, depth_step_mm=None,
+                     spacing_mm=0.25, order=("cubic", "cubic"), validate=True, cache_dir=None,
                      use_cache=True, progress=None, budget=None) -> ReducedResponse:
     """A trained reduced response of ``scene``, read from the cache when it is there.
 
-    Parameters are those of :func:`fem.reduced.train.train`; ``cache_dir`` (default
+    Parameters are those of :func:`fem.reduced.train.train` (``depth_step_mm`` default
+    :data:`DEPTH_STEPS`); ``cache_dir`` (default
     :func:`fem.realtime.cache.cache_dir`) and ``use_cache`` (False: train, do not write).
 
     Returns
@@ -44,6 +51,8 @@ def reduced_response(scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5
     """
     import time
 
+    if depth_step_mm is None:
+        depth_step_mm = min(0.5, float(max_depth_mm) / DEPTH_STEPS)
     slides, depths = training.training_grid(slides_mm, float(max_depth_mm), float(depth_step_mm))
     key = cache.cache_key({**training.description(scene, slides, depths, spacing_mm, validate),
                            "order": list(order)})

@@ -134,6 +134,19 @@ class ReducedDeformation:
                         self._weights, out)
         return out
 
+    @property
+    def file_attrs(self) -> dict:
+        """What ``frame.h5`` records of this deformation (:mod:`sonofem.frame_io`).
+
+        The model, the response kind and its validated error bounds.
+        """
+        nan = float("nan")
+        return {"fem_model": self.fem_model, "J_min": nan, "newton_iterations": 0,
+                "load_steps": 0, "contact_model": "prescribed", "contact_width_mm": nan,
+                "contact_area_mm2": nan, "max_penetration_mm": nan, "response_kind": self.kind,
+                "response_error_bound_mm": float(self.error_bound_mm),
+                "response_force_error_rel": float(self.force_error_rel)}
+
     def scaled(self, factor: float):
         """Only ``factor == 1`` (a reduced neo-Hookean frame does not scale)."""
         if float(factor) == 1.0:

@@ -196,7 +196,7 @@ def estimate(scene: Scene, slides, depths, spacing_mm, margin_mm, validate=True,
 
 
 def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
-          spacing_mm=0.1, order=("cubic", "cubic"), validate=True, progress=None,
+          spacing_mm=0.25, order=("cubic", "cubic"), validate=True, progress=None,
           comm=MPI.COMM_SELF, budget=None) -> ReducedResponse:
     """Train the reduced response of ``scene`` over slides x depths.
 
