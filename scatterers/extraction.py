@@ -217,7 +217,8 @@ def expected_count(grid: Grid, zone: AcquisitionZone) -> float:
 
 
 def iter_chunks(
-    grid: Grid, zone: AcquisitionZone, *, backend: str | None = None
+    grid: Grid, zone: AcquisitionZone, *, backend: str | None = None,
+    chunk_scatterers: int | None = None,
 ) -> Iterator[tuple[np.ndarray, ...]]:
     """The zone's scatterers chunk by chunk (at most ~:data:`CHUNK_SCATTERERS` each).
 
@@ -227,6 +228,10 @@ def iter_chunks(
         As in :func:`extract`.
     backend : str, optional
         As in :func:`extract`.
+    chunk_scatterers : int, optional
+        Scatterers generated per chunk (default :data:`CHUNK_SCATTERERS`). The
+        scatterers do not depend on it; their order does (each chunk's cells wholly
+        inside the zone come first).
 
     Yields
     ------
@@ -244,7 +249,7 @@ def iter_chunks(
     """
     kernels = _kernels(grid, zone, backend)
     threads = 1 if kernels is None else kernels["threads"]
-    for plan in _plans(grid, zone, kernels):
+    for plan in _plans(grid, zone, kernels, chunk_scatterers):
         if plan.count:
             out = _Output.allocate(plan.count)
             _fill(plan, out, 0, kernels)
@@ -330,7 +335,8 @@ def _pool(threads: int):
     return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="sonofem-box-muller")
 
 
-def _plans(grid: Grid, zone: AcquisitionZone, kernels=None) -> Iterator[_Plan]:
+def _plans(grid: Grid, zone: AcquisitionZone, kernels=None,
+           chunk_scatterers: int | None = None) -> Iterator[_Plan]:
     """The plan of every chunk of cells touching the zone, in a fixed order.
 
     Raises
@@ -340,7 +346,7 @@ def _plans(grid: Grid, zone: AcquisitionZone, kernels=None) -> Iterator[_Plan]:
     """
     shape = cells_per_axis(grid)
     _check_zone(zone)
-    per_chunk = max(1, CHUNK_SCATTERERS // int(grid.samples_per_cell))
+    per_chunk = max(1, (chunk_scatterers or CHUNK_SCATTERERS) // int(grid.samples_per_cell))
     touched = False
     for block in intersecting_cells(zone, shape, float(grid.cell_dim_mm)):
         touched = True

@@ -61,6 +61,8 @@ N_ELEMENT_BOXES = 10
 #: Depth range of the element boxes in the zone frame, mm (just above the probe face).
 ELEMENT_BOX_DEPTH_MM = (-0.75, -0.90)
 LAYOUTS = ("scus", "sonofem-0")
+#: Rows formatted per ``%`` call by :func:`write_chunks` (~3 MB of temporary Python floats).
+STREAM_BLOCK_ROWS = 1 << 14
 
 
 class TextHeader(NamedTuple):
@@ -255,8 +257,8 @@ def write_chunks(
         with open(tmp, "wb") as f:
             f.write(header)
             for positions, amplitudes in chunks:
-                for start in range(0, len(amplitudes), BLOCK_ROWS):
-                    rows = slice(start, start + BLOCK_ROWS)
+                for start in range(0, len(amplitudes), STREAM_BLOCK_ROWS):
+                    rows = slice(start, start + STREAM_BLOCK_ROWS)
                     table = _table(positions[rows], amplitudes[rows], zone, mode)
                     f.write(format_block_bytes(table, precision))
                 count += len(amplitudes)

@@ -7,9 +7,9 @@ nothing here imports dolfinx, matplotlib, h5py (unless ``--mode HDF5``) or numba
 :data:`scatterers.backend.AUTO_NUMBA_MIN_SCATTERERS`).
 
 Text output (RAW, PROJECTED, SPACE) is streamed chunk by chunk
-(:func:`scatterers.iter_chunks` -> :func:`scatterers.io.write_chunks`): the file is
-the one :func:`scatterers.write` writes of the whole extraction, in the memory of
-one chunk (docs/bench-scatterers.md: peak memory and time against SCUS).
+(:func:`scatterers.iter_chunks` -> :func:`scatterers.io.write_chunks`): the rows
+:func:`scatterers.write` writes of the whole extraction, in the memory of one chunk,
+in chunk order (docs/bench-scatterers.md: peak memory and time against SCUS).
 """
 
 from __future__ import annotations
@@ -18,6 +18,12 @@ import argparse
 from pathlib import Path
 
 MODES = ("RAW", "PROJECTED", "SPACE", "NPZ", "HDF5")
+STREAM_CHUNK_SCATTERERS = 1 << 15
+"""Scatterers per streamed chunk. Measured (whole process, median of 5, against SCUS on
+the same scenes): peak memory 46 MiB at 162k and 755k scatterers (2^18 chunks: 65 and
+78 MiB; 2^16: 49 and 51 MiB; SCUS 49 and 69 MiB) for the same CPU time within the
+machine's noise. The file holds the same scatterers whatever the chunk; their order
+(each chunk's interior cells first) follows the chunks."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -80,7 +86,8 @@ def _extract_and_write(scene, mode: str, path: Path, precision: str) -> int:
         return len(scat)
 
     def chunks():
-        for positions, amplitudes, _, _ in scatterers.iter_chunks(grid, zone):
+        for positions, amplitudes, _, _ in scatterers.iter_chunks(
+                grid, zone, chunk_scatterers=STREAM_CHUNK_SCATTERERS):
             if weight is not None:  # as extract: amplitude *= weight (the same bits)
                 amplitudes *= evaluate_weight(weight, positions)
             yield positions, amplitudes
