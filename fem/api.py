@@ -151,7 +151,7 @@ def solve(scene: Scene, depths=None, forces=None, *, comm=MPI.COMM_WORLD, model=
         warnings.simplefilter("always", LinearRangeWarning)
         solved = run(scene, kind, values, single, comm=comm, progress=progress)
     first = max(solved, key=lambda d: d.depth_mm)  # the linear solution at the strongest load
-    if plan.route == "auto" or plan.keep_linear:
+    if plan.may_switch or plan.keep_linear:
         out, compression = models.linear_out_of_range(first)  # auto's runtime check: here only
         if out and plan.keep_linear:
             models.announce(comm, f"FEM.Model auto: linear compression 1 - min det(I + grad u) "

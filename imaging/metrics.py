@@ -174,3 +174,27 @@ def gcnr(a_in, a_out, bins: int = 256) -> float:
     p_in = np.histogram(a_in, edges)[0] / a_in.size
     p_out = np.histogram(a_out, edges)[0] / a_out.size
     return float(1.0 - np.minimum(p_in, p_out).sum())
+
+
+def ncc(a, b) -> float:
+    """Zero-mean normalised cross-correlation (zero lag) of two images of the same grid.
+
+    ``sum((a - mean a)(b - mean b)) / sqrt(sum (a - mean a)^2 sum (b - mean b)^2)``:
+    1 for identical images (up to gain and offset), about 0 for independent speckle.
+
+    Parameters
+    ----------
+    a, b : array_like of the same shape
+        Envelopes or B-mode images (dB), e.g. (pixels_axial, pixels_lateral).
+
+    Returns
+    -------
+    float
+        NaN when either image is constant.
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.shape != b.shape:
+        raise ValueError(f"images of different shapes {a.shape} and {b.shape}")
+    a, b = a - a.mean(), b - b.mean()
+    den = np.sqrt(np.sum(a * a) * np.sum(b * b))
+    return float(np.sum(a * b) / den) if den > 0 else float("nan")

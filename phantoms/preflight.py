@@ -109,28 +109,6 @@ def check_size(size: SizeEstimate, allow_large: bool = False) -> None:
         )
 
 
-def linear_only(scene: Scene) -> str | None:
-    """Why the neo-Hookean model cannot press this scene, or None when it can.
-
-    ``FEM.Model "auto"`` keeps the linear model for such a scene and says this reason
-    when the linear solution is out of its range (:mod:`fem.models`); an explicit
-    ``"neo-hookean"`` is refused by :func:`check_pose_model`. The neo-Hookean face
-    (:mod:`fem.mesh.probe_face`) is pressed by an aligned, level probe with a prescribed patch.
-
-    Returns
-    -------
-    str or None
-        E.g. ``'FEM.Patch "contact" is solved with the linear model only'``.
-    """
-    if scene.fem.patch == "contact":
-        return 'FEM.Patch "contact" is solved with the linear model only'
-    pose = push_pose(scene.zone, MAX_TILT_DEG)
-    if not pose.aligned:
-        return (f"the neo-Hookean model presses aligned, level probes only (this one is turned "
-                f"{pose.turn_deg:+.3g} deg, tilted {pose.tilt_deg:.3g} deg)")
-    return None
-
-
 def check_pose_model(scene: Scene) -> None:
     """Raise :class:`SceneError` unless the scene's FEM settings can press its probe pose.
 
@@ -138,7 +116,7 @@ def check_pose_model(scene: Scene) -> None:
     :data:`phantoms.pose.MAX_TILT_DEG`, with the linear model only when the pose is not
     aligned with the block (the neo-Hookean face of :mod:`fem.mesh.probe_face` is axis-aligned).
     ``FEM.Model "auto"`` is never refused here: it keeps the linear model for such a
-    scene (:func:`linear_only`).
+    scene (:func:`fem.plan.make_plan`, which refuses these combinations too).
     """
     fem = scene.fem
     contact = fem.patch == "contact"

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from phantoms.errors import SceneError
 from phantoms.pose import describe
 from phantoms.probes import focal_zones
-from phantoms.scene import AUTO_MAX_COMPRESSION, Scene
+from phantoms.scene import Scene
 from phantoms.volume_summary import dicom_lines, volume_lines
 
 
@@ -27,23 +26,6 @@ def expected_scatterers(scene: Scene) -> float:
     """Expected scatterer count in the reference zone: volume x SamplesPerCell / CellDim^3."""
     density = scene.grid.samples_per_cell / scene.grid.cell_dim_mm**3
     return zone_volume_in_grid_mm3(scene) * density
-
-
-def _model_text(scene: Scene) -> str:
-    """``FEM.Model`` and, for ``auto``, what it will choose (the rule; no solve)."""
-    from phantoms.preflight import linear_only
-
-    model = scene.fem.model
-    if model != "auto":
-        return model
-    try:
-        reason = linear_only(scene)
-    except SceneError:  # a pose the FEM cannot push: fine for SCUS's job (no load)
-        return "auto (unused: this pose cannot be pushed; scatterers and --no-deform only)"
-    if reason is not None:
-        return f"auto (linear here: {reason})"
-    return ("auto (linear, or neo-Hookean where the linear 1 - min det(I + grad u) outside the "
-            f"rim layer exceeds {AUTO_MAX_COMPRESSION:g})")
 
 
 def summary(scene: Scene) -> str:
@@ -75,7 +57,7 @@ def summary(scene: Scene) -> str:
     f = scene.fem
     lines.append(
         f"fem        preset {f.preset}, element {f.element or '(preset)'}, contact {f.contact}, "
-        f"patch {f.patch}, model {_model_text(scene)}"
+        f"patch {f.patch}, model {f.model}"
     )
     bg = scene.phantom.background
     lines.append(

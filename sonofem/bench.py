@@ -303,18 +303,6 @@ def timed_solve(scene: Scene, config: Config, depth_mm: float, repeats: int = 1)
     return deformation, float(np.median(times)), peak
 
 
-def envelope_ncc(a, b) -> float:
-    """Normalised cross-correlation (zero lag) of two envelopes of the same shape.
-
-    ``sum((a - mean a)(b - mean b)) / sqrt(sum (a - mean a)^2 sum (b - mean b)^2)``:
-    1 for identical images, about 0 for independent speckle.
-    """
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    if a.shape != b.shape:
-        raise ValueError(f"envelopes of different shapes {a.shape} and {b.shape}")
-    return float(np.corrcoef(a.ravel(), b.ravel())[0, 1])
-
-
 def has_bright_inclusion(scene: Scene, ratio: float = 3.0, clearance_mm: float = 1.0) -> bool:
     """Whether the zone images an inclusion whose top edge can be measured.
 
@@ -420,7 +408,7 @@ def measure(scene: Scene, config: Config, reference: Reference, depth_mm: float,
         config=config, dofs=deformation.dofs, wall_s=wall, peak_mb=peak,
         force_n=deformation.reaction_force_n,
         rms_um=float(np.sqrt(np.mean(err_um**2))), max_um=float(err_um.max()),
-        ncc=envelope_ncc(frame.image.envelope, reference.envelope),
+        ncc=metrics.ncc(frame.image.envelope, reference.envelope),
         inclusion_mm=distance, inclusion_error_mm=distance - reference.inclusion_mm,
     )
 
@@ -647,12 +635,12 @@ def pareto_front(results, rtol: float = 0.01) -> list[Result]:
 
 def pareto_plot(results, path) -> Path:
     """Wall time against max scatterer displacement error, one point per config (PNG)."""
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig = Figure(figsize=(7, 5))  # no pyplot: the caller's backend is left alone
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     markers = {"P1": "o", "P2": "s", "TH": "^"}
     for r in results:
         ax.loglog(r.wall_s, max(r.max_um, 1e-3), markers[r.config.element],
@@ -672,7 +660,6 @@ def pareto_plot(results, path) -> Path:
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 

@@ -91,10 +91,8 @@ def strain_range(strain) -> tuple[float, float]:
 
 def write_strain_pngs(seq, folder) -> list[Path]:
     """``strain_{k:03d}.png`` per pair: true and estimated axial strain, one colour bar."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     folder = Path(folder)
     vmin, vmax = strain_range(seq.true_strain)
@@ -103,8 +101,9 @@ def write_strain_pngs(seq, folder) -> list[Path]:
     panels = [("true", seq.true_strain)]
     if seq.estimated_strain is not None:
         panels.append(("estimated", seq.estimated_strain))
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels) + 1.0, 4.0),
-                             squeeze=False, layout="constrained")
+    fig = Figure(figsize=(3.2 * len(panels) + 1.0, 4.0), layout="constrained")  # no pyplot
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(panels), squeeze=False)
     paths = []
     for k in range(len(seq.true_strain)):
         shown = None
@@ -123,7 +122,6 @@ def write_strain_pngs(seq, folder) -> list[Path]:
         with atomic_path(path) as tmp:
             fig.savefig(tmp, dpi=100, format="png")
         paths.append(path)
-    plt.close(fig)
     return paths
 
 

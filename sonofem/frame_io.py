@@ -287,10 +287,8 @@ def write_force_depth(frames, csv_path, png_path, *, positions_mm=None) -> tuple
     positions_mm : (F,) array_like, optional
         Lateral probe offsets in mm: the x column of a probe path instead of the depth.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     if positions_mm is None:
         x, name, label = [f.depth_mm for f in frames], "depth_mm", "indentation (mm)"
@@ -301,7 +299,9 @@ def write_force_depth(frames, csv_path, png_path, *, positions_mm=None) -> tuple
     with atomic_path(Path(csv_path)) as tmp:
         np.savetxt(tmp, np.column_stack([x, force]), delimiter=",", fmt="%.6g",
                    header=f"{name},force_N", comments="")
-    fig, ax = plt.subplots(figsize=(4, 3))
+    fig = Figure(figsize=(4, 3))  # no pyplot: the caller's backend is left alone
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     ax.plot(x, force, "o-")
     ax.set_xlabel(label)
     ax.set_ylabel("reaction force (N)")
@@ -309,5 +309,4 @@ def write_force_depth(frames, csv_path, png_path, *, positions_mm=None) -> tuple
     fig.tight_layout()
     with atomic_path(Path(png_path)) as tmp:
         fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
     return Path(csv_path), Path(png_path)

@@ -4,7 +4,7 @@
 path once through the depths, then per depth: the force of each model, the
 difference of the two displacements at the reference positions of the zone's
 scatterers (where the scatterers differ, um), and one B-mode frame per model with
-their normalised cross-correlation (:func:`bmode_ncc`). Used by
+their normalised cross-correlation (:func:`imaging.metrics.ncc`). Used by
 ``notebooks/06_large_deformation.py`` and ``benchmarks/bench_model_bmode.py``.
 """
 
@@ -17,30 +17,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from imaging import metrics
 from phantoms import Scene
-
-
-def bmode_ncc(a, b) -> float:
-    """Zero-mean normalised cross-correlation of two B-mode images of the same grid.
-
-    ``sum((a - mean a)(b - mean b)) / sqrt(sum (a - mean a)^2 sum (b - mean b)^2)``:
-    1 for identical images (up to gain and offset), about 0 for independent speckle.
-
-    Parameters
-    ----------
-    a, b : (pixels_axial, pixels_lateral) array_like
-        B-mode images, dB (``imaging.Image.bmode_db``).
-
-    Returns
-    -------
-    float
-    """
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    if a.shape != b.shape:
-        raise ValueError(f"B-mode images of different shapes {a.shape} and {b.shape}")
-    a, b = a - a.mean(), b - b.mean()
-    den = np.sqrt(np.sum(a * a) * np.sum(b * b))
-    return float(np.sum(a * b) / den) if den > 0 else float("nan")
 
 
 def scatterer_difference_um(first, second, points_mm) -> np.ndarray:
@@ -181,7 +159,7 @@ def compare_models(scene: Scene, depths_mm, *, edge_radius_mm=0.0, images=True, 
                         pipeline.simulate(scene, deformation=nh)]
                 frames["linear"].append(pair[0])
                 frames["neo-hookean"].append(pair[1])
-                row["ncc"] = bmode_ncc(pair[0].image.bmode_db, pair[1].image.bmode_db)
+                row["ncc"] = metrics.ncc(pair[0].image.bmode_db, pair[1].image.bmode_db)
             rows.append(row)
         seconds["frames"] = time.perf_counter() - start
     return Comparison(scene, [r["depth_mm"] for r in rows], rows, points,

@@ -20,7 +20,6 @@ import fem
 import phantoms as ph
 from fem import models
 from phantoms import preflight
-from phantoms.summary import summary
 from tests.conftest import EXAMPLES, ROOT
 
 COMM = MPI.COMM_SELF
@@ -82,12 +81,13 @@ def test_auto_stays_linear_and_bit_identical_at_a_shallow_depth(capsys):
 
 def test_auto_with_a_turned_probe_keeps_linear_and_says_why(capsys):
     # a probe turned 30 degrees on the skin: the neo-Hookean face is axis-aligned
-    # (phantoms.preflight.linear_only), so auto is not refused (validate passes, the
+    # (fem.plan.linear_only), so auto is not refused (validate passes, the
     # summary says linear) and keeps the linear solution (bit-identical to "linear"),
     # saying why: its compression at 1 mm, measured 0.208 (the aligned probe's 0.207)
     turned = ph.parse_scene(small(1.0, TURN_30, Symmetry=False))
     preflight.check(turned)  # an explicit neo-hookean is refused here (test_probe_poses)
-    assert "auto (linear here: the neo-Hookean model presses aligned" in summary(turned)
+    plan = "\n".join(fem.make_plan(turned).lines())  # what sonofem validate prints
+    assert "auto, linear here: the neo-Hookean model presses aligned" in plan
     auto = fem.solve(turned, comm=COMM)
     err = capsys.readouterr().err
     linear = fem.solve(ph.parse_scene(small(1.0, TURN_30, Symmetry=False, Model="linear")),
@@ -108,7 +108,8 @@ def test_auto_with_the_contact_patch_keeps_linear_and_says_why(capsys):
     keys = {"Patch": "contact", "EdgeRadius": 1.0, "Resolution": 2.0}
     scene = ph.parse_scene(small(0.8, **keys))
     preflight.check(scene)
-    assert 'auto (linear here: FEM.Patch "contact" is solved' in summary(scene)
+    assert 'auto, linear here: FEM.Patch "contact" is solved' in "\n".join(
+        fem.make_plan(scene).lines())
     auto = fem.solve(scene, comm=COMM)
     err = capsys.readouterr().err
     linear = fem.solve(ph.parse_scene(small(0.8, Model="linear", **keys)), comm=COMM)

@@ -95,10 +95,10 @@ def test_pareto_front_and_ncc():
     assert bench.pareto_front([a, b, c, d, same_but_slower]) == [a, b, d]
     rng = np.random.default_rng(0)
     x, y = rng.rayleigh(size=(300, 400)), rng.rayleigh(size=(300, 400))
-    assert bench.envelope_ncc(x, x) == pytest.approx(1.0, abs=1e-12)
-    assert abs(bench.envelope_ncc(x, y)) < 0.015
+    assert metrics.ncc(x, x) == pytest.approx(1.0, abs=1e-12)
+    assert abs(metrics.ncc(x, y)) < 0.015
     with pytest.raises(ValueError, match="different shapes"):
-        bench.envelope_ncc(x, y[:10])
+        metrics.ncc(x, y[:10])
 
 
 def test_density_study_reaches_rayleigh_speckle():

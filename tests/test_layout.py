@@ -207,7 +207,6 @@ def import_cycles(graph):
 
 IMPORT_CYCLES_LEFT = [
     ["imaging.bmode", "imaging.psf", "imaging.tgc"],  # issue 30's TGC (function-level imports)
-    ["phantoms.preflight", "phantoms.summary"],  # summary's model line imports preflight
     ["sonofem.cli", "sonofem.live.command"],  # issue 27's live command
     ["sonofem.realtime", "sonofem.realtime_reduced"],  # issue 26's reduced response
 ]
@@ -262,3 +261,37 @@ def test_no_library_module_over_600_lines():
     long = {f.relative_to(ROOT).as_posix() for f in _library_files(ROOT)
             if len(f.read_text().splitlines()) > MAX_LINES}
     assert long <= LONG_MODULES_LEFT, sorted(long - LONG_MODULES_LEFT)
+
+
+def backend_switches(root):
+    """``path:line`` of every ``matplotlib.use(...)`` or ``pyplot`` import in the library."""
+    out = []
+    for file in _library_files(root):
+        for node in ast.walk(ast.parse(file.read_text())):
+            func = node.func if isinstance(node, ast.Call) else None
+            if (isinstance(func, ast.Attribute) and func.attr == "use"
+                    and getattr(func.value, "id", "") == "matplotlib"):
+                out.append(f"{file.relative_to(root).as_posix()}:{node.lineno}")
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [f"{node.module}.{a.name}" for a in node.names]
+                if isinstance(node, ast.ImportFrom) else [])
+            if "matplotlib.pyplot" in names:
+                out.append(f"{file.relative_to(root).as_posix()}:{node.lineno}")
+    return out
+
+
+def test_writers_leave_the_matplotlib_backend_alone():
+    # issue 24: writers draw on matplotlib.figure.Figure with the Agg canvas; a notebook
+    # user's backend is never switched (no matplotlib.use, no pyplot in the library)
+    assert backend_switches(ROOT) == []
+    code = ("import matplotlib, tempfile, pathlib, types\n"
+            "matplotlib.use('pdf')\n"
+            "from sonofem.frame_io import write_force_depth\n"
+            "d = pathlib.Path(tempfile.mkdtemp())\n"
+            "frames = [types.SimpleNamespace(depth_mm=x, force_n=0.1 * x) for x in (0, 1, 2)]\n"
+            "write_force_depth(frames, d / 'f.csv', d / 'f.png')\n"
+            "assert (d / 'f.png').read_bytes()[:4] == b'\\x89PNG'\n"
+            "print(matplotlib.get_backend())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "pdf"

@@ -5,7 +5,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sonofem.model_compare import bmode_ncc, scatterer_difference_um
+from imaging.metrics import ncc as bmode_ncc
+from sonofem.model_compare import scatterer_difference_um
 
 
 def test_bmode_ncc_definition():
