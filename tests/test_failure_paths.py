@@ -185,3 +185,97 @@ def test_scatterers_into_a_full_disk_is_one_line_and_leaves_nothing(full_disk, t
     assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
     assert "disk or quota is full" in err
     assert _left_over(full_disk) == []
+
+
+# -- factorisation failures inside Newton (finding 4) ----------------------------------------
+
+def _cubic_problem(n=4):
+    """-lap u + u^3 = 1 on the unit cube, u = 0 on its boundary (P1): a small Newton solve."""
+    import dolfinx.fem
+    import dolfinx.mesh
+    import numpy as np
+    import ufl
+    from mpi4py import MPI
+
+    from fem import compat
+
+    msh = dolfinx.mesh.create_unit_cube(MPI.COMM_SELF, n, n, n, dolfinx.mesh.CellType.tetrahedron)
+    space = compat.scalar_space(msh, 1)
+    facets = dolfinx.mesh.locate_entities_boundary(msh, 2, lambda x: np.full(x.shape[1], True))
+    bc = dolfinx.fem.dirichletbc(0.0, dolfinx.fem.locate_dofs_topological(space, 2, facets),
+                                 space)
+    u = dolfinx.fem.Function(space)
+    v, du = ufl.TestFunction(space), ufl.TrialFunction(space)
+    residual = (ufl.inner(ufl.grad(u), ufl.grad(v)) + u**3 * v - v) * ufl.dx
+    return u, residual, ufl.derivative(residual, u, du), bc
+
+
+def test_newton_mumps_out_of_memory_is_one_message_not_a_step_cut():
+    """ICNTL(23) = 1 MB of working memory: MUMPS returns INFOG(1) = -19 (user's guide,
+    "Error diagnostics"), which no smaller load step cures; the solve stops with the
+    out-of-memory message (was: NewtonFailure "SNES reason -6 after 0 iterations", cut in
+    half down to the minimum step)."""
+    from fem import FemSolverError
+    from fem.solvers.newton import NewtonSolver
+
+    u, residual, tangent, bc = _cubic_problem(8)
+    newton = NewtonSolver(residual, tangent, u, factor_solver="mumps",
+                          petsc_options={"mat_mumps_icntl_23": 1})
+    newton.set_bcs([bc])
+    try:
+        with pytest.raises(FemSolverError) as info:
+            newton.solve()
+    finally:
+        newton.destroy()
+    message = str(info.value)
+    assert "MUMPS ran out of memory factorising the 729-dof neo-Hookean tangent" in message
+    assert "INFOG(1) = -19" in message and newton.workspace_grown == 0
+
+
+def test_any_cholmod_failure_hands_over_to_mumps():
+    """A CHOLMOD solve that stops before its first Newton step (0 iterations: CHOLMOD error
+    -3 "problem too large" on the accurate preset's 1.9M-dof tangent ended so, with SNES
+    reason -6) is redone with MUMPS, as an indefinite tangent was. Injected: the first SNES
+    solve returns at once (as a set-up failure does); the rest is the real solve. Reference:
+    the same problem solved by MUMPS alone, to 1e-10 relative."""
+    from fem.solvers.newton import NewtonSolver, compat
+
+    if not compat.has_cholmod():
+        pytest.skip("this PETSc build has no CHOLMOD")
+    solutions = {}
+    for name in ("cholmod", "mumps"):
+        u, residual, tangent, bc = _cubic_problem()
+        solver = NewtonSolver(residual, tangent, u, factor_solver=name)
+        solver.set_bcs([bc])
+        if name == "cholmod":
+            solver.snes = _FirstSolveStops(solver.snes)
+        try:
+            its, rel = solver.solve()
+            solutions[name] = (u.x.array.copy(), solver.factor_solver, rel)
+        finally:
+            solver.snes = getattr(solver.snes, "snes", solver.snes)
+            solver.destroy()
+    (cholmod, used, rel), (mumps, _, _) = solutions["cholmod"], solutions["mumps"]
+    assert used == "mumps" and rel <= 1e-8
+    assert abs(cholmod - mumps).max() <= 1e-10 * abs(mumps).max()
+
+
+class _FirstSolveStops:
+    """A PETSc SNES whose first ``solve`` returns without an iteration (reason 0)."""
+
+    def __init__(self, snes):
+        self.snes, self.calls = snes, 0
+
+    def solve(self, b, x):
+        self.calls += 1
+        if self.calls > 1:
+            self.snes.solve(b, x)
+
+    def getConvergedReason(self):  # noqa: N802 (petsc4py's name)
+        return self.snes.getConvergedReason() if self.calls > 1 else 0
+
+    def getIterationNumber(self):  # noqa: N802
+        return self.snes.getIterationNumber() if self.calls > 1 else 0
+
+    def __getattr__(self, name):
+        return getattr(self.snes, name)

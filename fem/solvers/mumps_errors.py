@@ -21,6 +21,9 @@ OUT_OF_MEMORY = {
 }
 """INFOG(1) codes that mean the factorisation needs more memory than it got."""
 
+MEMORY_LIMIT = {-19}
+"""Out-of-memory codes that a larger ICNTL(14) workspace does not cure (the user's limit)."""
+
 SINGULAR = {
     -6: "the matrix is structurally singular",
     -10: "the matrix is numerically singular",

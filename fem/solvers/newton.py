@@ -44,6 +44,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem import compat
+from fem.evaluation.deformation import FemSolverError
 from fem.solvers import mumps_errors
 
 _prefix_counter = itertools.count()
@@ -421,9 +422,26 @@ class NewtonSolver:
                 return self._solve_once(reuse)
             except NewtonFailure:
                 if not (self._leave_cholmod() or self._grow_workspace()):
+                    self._check_out_of_memory()
                     raise
                 self._p_valid = False  # refactorise with the new workspace
                 self._restore(start)
+
+    def _check_out_of_memory(self) -> None:
+        """Raise :class:`FemSolverError` if the last MUMPS factorisation ran out of memory.
+
+        Called when more workspace cannot help: a smaller load step needs the same factor,
+        so the load stepping would only repeat it (issue 25: it was reported as "SNES
+        reason -6 after 0 iterations").
+        """
+        codes = mumps_errors.infog(self.snes.getKSP()) if self.factor_solver == "mumps" else None
+        if codes is None:
+            return
+        space = self.u.function_space
+        dofs = int(space.dofmap.index_map.size_global * space.dofmap.index_map_bs)
+        message = mumps_errors.out_of_memory_message(*codes, dofs, "neo-Hookean tangent")
+        if message is not None:
+            raise FemSolverError(message)
 
     def workspace_percent(self) -> int | None:
         """MUMPS ICNTL(14) of the factor in use (None before the first factorisation)."""
@@ -471,7 +489,8 @@ class NewtonSolver:
         codes = mumps_errors.infog(ksp)  # of the last factorisation
         percent = self.workspace_percent()
         if (codes is None or codes[0] not in mumps_errors.OUT_OF_MEMORY or percent is None
-                or percent >= MAX_WORKSPACE_PERCENT):
+                or percent >= MAX_WORKSPACE_PERCENT
+                or codes[0] in mumps_errors.MEMORY_LIMIT):  # more workspace cannot help
             return False
         ksp.getPC().getFactorMatrix().setMumpsIcntl(14, min(2 * max(percent, 10),
                                                             MAX_WORKSPACE_PERCENT))
@@ -499,8 +518,12 @@ class NewtonSolver:
         its = self.snes.getIterationNumber()
         self._set_state(self.x)
         if reason <= 0:
-            self._factor_failed = (self.factor_solver == "cholmod" and self.snes.getKSP()
-                                   .getConvergedReason() == compat.KSP_DIVERGED_PC_FAILED)
+            # any CHOLMOD failure hands over to MUMPS: a tangent that is not positive definite
+            # (the PC failed), or a factorisation that never produced a step (0 iterations:
+            # issue 25, CHOLMOD error -3 "problem too large" on a 1.9M-dof tangent)
+            self._factor_failed = (self.factor_solver == "cholmod" and (
+                its == 0 or self.snes.getKSP().getConvergedReason()
+                == compat.KSP_DIVERGED_PC_FAILED))
             raise NewtonFailure(f"SNES reason {reason} after {its} iterations"
                                 + self._linear_failure(reason))
         rel = self.relative_residual()
@@ -510,9 +533,10 @@ class NewtonSolver:
 
     def _linear_failure(self, reason) -> str:
         """What the linear solver said when SNES stopped on it (reason -3), else ''."""
-        if reason != compat.SNES_DIVERGED_LINEAR_SOLVE:
-            return ""
         ksp = self.snes.getKSP()
+        if (reason != compat.SNES_DIVERGED_LINEAR_SOLVE
+                and ksp.getConvergedReason() != compat.KSP_DIVERGED_PC_FAILED):
+            return ""
         text = f", KSP reason {ksp.getConvergedReason()}"
         codes = mumps_errors.infog(ksp)
         if codes is not None:
