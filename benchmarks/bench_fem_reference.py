@@ -94,15 +94,57 @@ def reference_scene(name):
           f"max |fine - check| in zone = {1e3 * diff:.1f} um; wrote {OUT}", flush=True)
 
 
+LOCKING_CUBE_MM = 10.0
+"""Side of the bonded cube of the locking reference, mm."""
+
+
+def bonded_cube_ratio(element, sizes, comm=None):
+    """Bonded cube pushed 1 mm, nu = 0.499: reaction / (E A delta / H).
+
+    The cube (side :data:`LOCKING_CUBE_MM`, E 1 kPa) is clamped at the bottom and its whole
+    top face pushed 1 mm (bonded), quarter model; used by tests/test_fem.py too.
+
+    Parameters
+    ----------
+    element : str
+        ``P1``, ``P2`` or ``TH``.
+    sizes : fem.presets.MeshSizes
+    comm : MPI communicator, optional
+        Default ``MPI.COMM_SELF``.
+
+    Returns
+    -------
+    float
+        The force ratio (1 for a free-slip column; larger for a bonded one).
+    """
+    import warnings
+
+    from mpi4py import MPI
+
+    from fem.linear.model import FEM
+    from fem.mesh.probe import Probe
+    from fem.mesh.volume import Volume
+
+    side = LOCKING_CUBE_MM
+    grid = phantoms.Grid((side,) * 3, 1.0, 1)
+    phantom = phantoms.Phantom((), grid.dimension_mm, phantoms.Background(1.0, 1.0, 0.499))
+    zone = phantoms.AcquisitionZone(side, side, 1.0, (side / 2, side, side / 2))
+    vol = Volume(grid, phantom, Probe.from_zone(zone, grid), sizes, symmetry=(True, True),
+                 comm=MPI.COMM_SELF if comm is None else comm)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", phantoms.SceneWarning)  # P1 locking warning (expected)
+        d = FEM(vol, element=element, contact="bonded").solve(1.0)
+    return d.reaction_force_n / (1.0e-3 * side * side * 1.0 / side)
+
+
 def reference_locking():
     """Bonded 10 mm cube, nu = 0.499: Taylor-Hood force ratio on a uniform 1/3 mm mesh."""
     import json
 
     from fem.presets import MeshSizes
-    from tests.test_fem import _bonded_cube_ratio
 
     h = 1.0 / 3.0
-    ratio = _bonded_cube_ratio("TH", MeshSizes(h, h, 1.5))
+    ratio = bonded_cube_ratio("TH", MeshSizes(h, h, 1.5))
     out = ROOT / "tests" / "data" / "fem_reference_locking.json"
     out.write_text(json.dumps({
         "_comment": "Bonded cube (10 mm, E 1 kPa, nu 0.499, bottom clamped, top pushed 1 mm): "

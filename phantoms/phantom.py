@@ -16,8 +16,6 @@ import numpy as np
 
 from phantoms.volume import LabelVolume, ScusDicomWeighting
 
-SHAPES = ("Sphere", "Cube", "ThickPlane")
-
 
 @dataclass(frozen=True)
 class GeomObject:
@@ -238,24 +236,6 @@ class Phantom:
             nu = self.poisson_ratio(pts).reshape(-1, len(lam))
             out_e[s:s + chunk], out_nu[s:s + chunk] = _CELL_RULES[rule](e, nu)
         return out_e, out_nu
-
-    @property
-    def is_homogeneous(self) -> bool:
-        """True when every component has the same E and nu (one material)."""
-        mats = set()
-        for o in self.objects:
-            if o.shape == "Volume":
-                mats |= {(m.youngs_modulus_kpa, m.poisson_ratio) for m in o.materials}
-            else:
-                mats.add((o.youngs_modulus_kpa, o.poisson_ratio))
-        covered = any(
-            o.shape != "Volume"
-            and o.volume_in_grid_mm3(self.dimension_mm) >= np.prod(self.dimension_mm) * (1 - 1e-12)
-            for o in self.objects
-        )
-        if not covered:
-            mats.add((self.background.youngs_modulus_kpa, self.background.poisson_ratio))
-        return len(mats) == 1
 
 
 def _majority(e, nu):

@@ -48,11 +48,6 @@ class Probe:
     element_height_mm: float
     elevation_focus_mm: float
 
-    @property
-    def aperture_mm(self) -> float:
-        """Full array length ``elements x pitch``, mm."""
-        return self.elements * self.pitch_mm
-
 
 #: MUST ``getparam`` values (pymust 0.1.8/0.1.9, getparam.py) of the linear arrays
 #: with an element height and an elevation focus.

@@ -135,10 +135,6 @@ class VoxelArray:
         world = corners @ self.affine[:3, :3].T + self.affine[:3, 3]
         return np.array([world.min(axis=0), world.max(axis=0)])
 
-    def voxel_centres_mm(self, ijk) -> np.ndarray:
-        """(N, 3) centres in mm of the (N, 3) integer voxel indices ``ijk``."""
-        return np.asarray(ijk, float) @ self.affine[:3, :3].T + self.affine[:3, 3]
-
     def is_mirror_symmetric(self, axis: int, plane_mm: float, tol_mm: float = 1e-9) -> bool:
         """Whether the volume equals its mirror image about the plane ``x_axis = plane_mm``.
 

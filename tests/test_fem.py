@@ -14,6 +14,7 @@ from petsc4py import PETSc
 
 import fem
 import phantoms as ph
+from benchmarks.bench_fem_reference import bonded_cube_ratio
 from fem import FEM, MeshSizes, Probe, Volume, compat, presets
 from fem.evaluation.lattice import TensorField, jacobian_coefficients, kuhn_tetrahedra, min_jacobian
 from fem.linear.model import displacement_form
@@ -231,28 +232,15 @@ def test_manufactured_solution_rates(element, rate):
 
 # -- locking, conditioning, the thesis scenes -----------------------------------------------------
 
-LOCKING_CUBE_MM = 10.0
-
-
-def _bonded_cube_ratio(element, sizes):
-    """Bonded cube pushed 1 mm, nu = 0.499: reaction / (E A delta / H)."""
-    side = LOCKING_CUBE_MM
-    grid, phantom, probe = block(dim=(side,) * 3, e_kpa=1.0, nu=0.499)
-    vol = Volume(grid, phantom, probe, sizes, symmetry=(True, True), comm=COMM)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ph.SceneWarning)  # P1 locking warning (expected)
-        d = FEM(vol, element=element, contact="bonded").solve(1.0)
-    return d.reaction_force_n / (1.0e-3 * side * side * 1.0 / side)
-
 
 def test_locking_default_element_vs_taylor_hood():
     # reference: Taylor-Hood on a finer (1/3 mm) mesh, tests/data/fem_reference_locking.json
     # (command in its _comment); fem-notes.md measured 1.243 on another mesh
     reference = json.loads((DATA / "fem_reference_locking.json").read_text())["force_ratio"]
     uniform = MeshSizes(0.5, 0.5, 1.5)  # the bonded bottom corners need resolution too
-    ratio = _bonded_cube_ratio(presets.balanced.element, uniform)
+    ratio = bonded_cube_ratio(presets.balanced.element, uniform)
     assert ratio == pytest.approx(reference, rel=0.01)
-    p1 = _bonded_cube_ratio("P1", uniform)
+    p1 = bonded_cube_ratio("P1", uniform)
     assert p1 > 1.25 * reference  # P1 locks: fem-notes.md measured +36% at 47k dofs
 
 

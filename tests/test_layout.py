@@ -295,3 +295,15 @@ def test_writers_leave_the_matplotlib_backend_alone():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "pdf"
+
+
+def test_benchmarks_do_not_import_the_tests():
+    # issue 24: a benchmark's helper lives in benchmarks/ (tests may import it, not back)
+    bad = []
+    for file in sorted((ROOT / "benchmarks").glob("*.py")):
+        for node in ast.walk(ast.parse(file.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            bad += [f"{file.name}:{node.lineno}" for n in names
+                    if n == "tests" or n.startswith("tests.")]
+    assert bad == []
