@@ -8,7 +8,7 @@ export OMPI_MCA_btl_tcp_if_include=lo
 export MPLBACKEND=Agg
 export PYVISTA_OFF_SCREEN=true
 
-.PHONY: setup test test-here test-mpi test-other-release lint demo bench notebooks clean
+.PHONY: setup test test-here test-mpi test-other-release lint demo bench notebooks docs clean
 
 # `make test` (what CI runs): the suite here on an empty form-compiler cache, then the
 # same suite on the other Debian release in a debootstrap chroot (scripts/test-other-release.sh).
@@ -18,7 +18,7 @@ setup:
 	@bash scripts/setup.sh
 
 lint: setup
-	$(PY) -m ruff check phantoms fem scatterers imaging sonofem tests benchmarks examples notebooks
+	$(PY) -m ruff check phantoms fem scatterers imaging sonofem tests benchmarks examples notebooks docs/_ext docs/conf.py
 
 # The suite on this machine: ruff, the serial tests, the MPI tests (mpirun -n 2), all with a
 # fresh XDG_CACHE_HOME so that dolfinx compiles every form (a warm cache hides failures).
@@ -29,6 +29,14 @@ test-here: setup
 	  echo "XDG_CACHE_HOME=$$cache (empty)"; \
 	  XDG_CACHE_HOME=$$cache $(PY) -m pytest -q -m "not mpi" && \
 	  XDG_CACHE_HOME=$$cache $(MPIRUN) $(PY) tests/mpi_pytest.py tests
+	$(MAKE) --no-print-directory docs
+
+# The documentation site, offline (Sphinx + MyST from Debian): docs/_build/html/index.html.
+# -W -n: a broken page link, label or toctree entry fails it. The tutorials show the
+# notebooks the suite executed (build/notebooks/, tests/test_notebooks.py), else no outputs.
+docs: setup
+	$(PY) -m sphinx -E -W --keep-going -n -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 test-mpi: setup
 	$(MPIRUN) $(PY) tests/mpi_pytest.py tests

@@ -14,6 +14,7 @@ APT_PACKAGES=(
   python3-venv python3-pip
   openmpi-bin make git
   debootstrap            # `make test-other-release`: the suite on the other Debian release
+  python3-sphinx python3-myst-parser python3-numpydoc python3-sphinx-rtd-theme   # `make docs`
   libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libx11-6   # pyvista/VTK off-screen (EGL)
   python3-aiohttp chromium   # `sonofem live` (server) and its headless-browser test
 )

@@ -133,7 +133,31 @@ def execute_notebook(name: str, out: Path, monkeypatch):
         else TIMEOUT_S,
         resources={"metadata": {"path": str(ROOT)}})
     client.execute()
+    save_executed(name, notebook, len(notebook.cells) - (1 if code else 0))
     return notebook
+
+
+def save_executed(name: str, notebook, cells: int) -> None:
+    """Keep the executed notebook (its own cells) for the documentation site.
+
+    ``make docs`` renders ``build/notebooks/NAME.ipynb`` with its outputs when it carries
+    the hash of the current ``notebooks/NAME.py`` (docs/_ext/sonofem_docs.py), so the
+    site shows these figures without running the notebooks a second time.
+    """
+    import copy
+    import hashlib
+
+    import nbformat
+
+    out = Path(os.environ.get("SONOFEM_EXECUTED_NOTEBOOKS", ROOT / "build" / "notebooks"))
+    keep = copy.deepcopy(notebook)
+    keep.cells = keep.cells[:cells]
+    keep.metadata["sonofem"] = {
+        "source_sha256": hashlib.sha256((NOTEBOOKS / name).read_bytes()).hexdigest()}
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".{Path(name).stem}.ipynb.tmp"
+    nbformat.write(keep, tmp)
+    tmp.replace(out / f"{Path(name).stem}.ipynb")
 
 
 def _texts(notebook) -> list[str]:
