@@ -185,3 +185,52 @@ def test_training_is_refused_where_the_neo_hookean_model_cannot_press():
         train(small_scene(), [0.0], 5.9)
     with pytest.raises(SceneError, match="above the budget"):
         train(small_scene(), [0.0], 1.0, budget={"bytes": 1000}, progress=lambda t: None)
+
+
+def _cli(*args, cache):
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = {**os.environ, "SONOFEM_CACHE_DIR": str(cache)}
+    return subprocess.run([sys.executable, "-m", "sonofem.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT, env=env)
+
+
+def test_cli_path_with_the_neo_hookean_model_uses_the_reduced_response(tmp_path):
+    # FEM.Model neo-hookean: sweep --path trains the reduced response (one slide here: a
+    # training node, so the frame is that training solve) and frame.h5 says so
+    import json
+
+    import h5py
+
+    scene = tmp_path / "small.json"
+    scene.write_text(json.dumps(small(1.0, Model="neo-hookean")))
+    res = _cli("sweep", scene, "--path", "0", "--depths", "1", "-o", tmp_path / "out",
+               cache=tmp_path / "cache")
+    assert res.returncode == 0, res.stderr
+    assert "--path uses the precomputed neo-Hookean response" in res.stderr
+    assert "training path 1/1" in res.stderr
+    with h5py.File(tmp_path / "out" / "frame_000.h5") as h5:
+        assert h5.attrs["fem_model"] == "neo-hookean"
+        assert h5.attrs["response_kind"] == "neo-hookean, reduced"
+        force = float(h5.attrs["force_N"])
+    # the same solve as the full frame at this pose (the 0.566 N of tests/test_auto_model.py's
+    # neo-Hookean 1 mm frame; equal here to the Newton tolerance of another load path)
+    full = pipeline.simulate(ph.parse_scene(small(1.0, Model="neo-hookean")), depth_mm=1.0)
+    assert force == pytest.approx(full.force_n, rel=1e-3)
+    assert len(list((tmp_path / "cache").glob("reduced_response_*.h5"))) == 1
+
+
+def test_cli_path_of_centres_is_refused_for_the_reduced_response(tmp_path):
+    import json
+
+    scene = tmp_path / "small.json"
+    scene.write_text(json.dumps(small(1.0, Model="neo-hookean")))
+    res = _cli("sweep", scene, "--path", "5 5; 5 6", "--depths", "1", "-o", tmp_path / "out",
+               cache=tmp_path / "cache")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "lateral offsets" in res.stderr and "--path" in res.stderr
+    assert not (tmp_path / "out").exists()
