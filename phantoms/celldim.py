@@ -9,7 +9,6 @@ suggested value is always accepted.
 from __future__ import annotations
 
 import math
-from fractions import Fraction
 
 DIVIDE_TOL = 1e-9
 """Relative tolerance of "divides": ``|d / c - round(d / c)| <= DIVIDE_TOL * d / c``."""
@@ -23,8 +22,10 @@ def divides(dimension_mm: float, cell_mm: float) -> bool:
     return round(n) >= 1 and abs(n - round(n)) <= DIVIDE_TOL * max(1.0, n) * (1 + 1e-6)
 
 
-def common_divisor_mm(dimensions_mm) -> Fraction:
+def common_divisor_mm(dimensions_mm) -> Fraction:  # noqa: F821 (lazy import)
     """Largest length dividing every dimension (exact, dimensions read to 1e-6 mm)."""
+    from fractions import Fraction  # error messages only: not on every scene's start
+
     fr = [Fraction(d).limit_denominator(10**6) for d in dimensions_mm]
     den = math.lcm(*(f.denominator for f in fr))
     return Fraction(math.gcd(*(int(f * den) for f in fr)), den)

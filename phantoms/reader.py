@@ -6,11 +6,21 @@ the file, the field and what is allowed.
 
 from __future__ import annotations
 
-import difflib
 import math
 import warnings
 
 from phantoms.errors import SceneError, SceneWarning
+
+
+def _close_matches(word, possibilities, n, cutoff):
+    """``difflib.get_close_matches``, imported on first use.
+
+    Only a scene with an unknown or missing key needs it: ``sonofem scatterers``
+    starts without it.
+    """
+    import difflib
+
+    return difflib.get_close_matches(word, possibilities, n=n, cutoff=cutoff)
 
 
 def _norm(key: str) -> str:
@@ -38,7 +48,7 @@ def closest_key(key: str, known) -> str | None:
     for canonical, names in SYNONYMS.items():
         if canonical in known and _norm(key) in names:
             return canonical
-    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+    close = _close_matches(key, known, n=1, cutoff=0.6)
     return close[0] if close else None
 
 
@@ -93,7 +103,7 @@ class Section:
         for k in present:
             if _norm(k) == _norm(key):
                 return k
-        close = difflib.get_close_matches(key, present, n=1, cutoff=0.75)
+        close = _close_matches(key, present, n=1, cutoff=0.75)
         return close[0] if close else None
 
     def has(self, key: str) -> bool:
@@ -225,7 +235,7 @@ class Section:
                 if close:
                     fix = f"did you mean {close[0]!r}?"
                 else:
-                    near = difflib.get_close_matches(k, known, n=1, cutoff=0.0)
+                    near = _close_matches(k, known, n=1, cutoff=0.0)
                     fix = f"closest known key {near[0]!r}" if near else "no keys are known here"
                 allowed = ", ".join(known)
                 raise self.error(
