@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from phantoms import SceneWarning, parse_scene  # noqa: E402
-from phantoms.volume import ScusDicomWeighting, VoxelArray  # noqa: E402
+from phantoms.volume.voxels import ScusDicomWeighting, VoxelArray  # noqa: E402
 
 BLOCK_MM = 64.0
 N_POINTS = 1_000_000

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from phantoms import celldim, volume_scene
+from phantoms import celldim
 from phantoms.errors import SceneError, SceneWarning
 from phantoms.phantom import Background, GeomObject, Phantom
 from phantoms.pose import scene_default_footprint
@@ -36,6 +36,7 @@ from phantoms.scene import (
     OutFile,
     Scene,
 )
+from phantoms.volume import keys as volume_scene
 from phantoms.zone import AcquisitionZone, zone_intersects_boxes
 
 SAMPLER_HINTS = {

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from phantoms.volume import LabelVolume, ScusDicomWeighting
+from phantoms.volume.voxels import LabelVolume, ScusDicomWeighting
 
 
 @dataclass(frozen=True)
@@ -110,14 +110,14 @@ class Phantom:
 
     Attributes
     ----------
-    objects : tuple of GeomObject or phantoms.volume.LabelVolume
+    objects : tuple of GeomObject or phantoms.volume.voxels.LabelVolume
         In scene order. A labelled volume contains the points whose label is not 0;
         its size for the overlap rule is the volume of its non-zero voxels in the grid.
     dimension_mm : tuple of 3 float
         Grid size (the block spans ``[0, dimension_mm]``), mm.
     background : Background
         Values outside every object.
-    intensity : phantoms.volume.ScusDicomWeighting or None
+    intensity : phantoms.volume.voxels.ScusDicomWeighting or None
         SCUS's ``Dicom`` weighting: when set, it alone gives the echogenicity
         weight (0 outside its box) and the objects give only the materials.
     """

@@ -7,7 +7,7 @@ import numpy as np
 from phantoms.pose import describe
 from phantoms.probes import focal_zones
 from phantoms.scene import Scene
-from phantoms.volume_summary import dicom_lines, volume_lines
+from phantoms.volume.summary import dicom_lines, volume_lines
 
 
 def zone_volume_in_grid_mm3(scene: Scene, samples: int = 40) -> float:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from phantoms import SceneError, SceneWarning, load_scene, parse_scene
-from phantoms.volume_io import window
+from phantoms.volume.files import window
 
 from .volume_files import sphere_labels, write_dicom_series, write_dicom_slice, write_nifti
 
@@ -359,7 +359,7 @@ def test_validate_bad_volume_exits_2_with_one_line(tmp_path, capsys):
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 def test_numba_and_scipy_lookups_agree(monkeypatch, dtype):
-    from phantoms.volume import VoxelArray
+    from phantoms.volume.voxels import VoxelArray
 
     rng = np.random.default_rng(5)
     data = (rng.random((17, 9, 12)) * 200).astype(dtype)

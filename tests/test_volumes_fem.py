@@ -9,7 +9,7 @@ import pytest
 
 from phantoms import SceneWarning, parse_scene
 from phantoms.phantom import CELL_SUBSAMPLES, Background, GeomObject, Phantom
-from phantoms.volume import LabelMaterial, LabelVolume, VoxelArray
+from phantoms.volume.voxels import LabelMaterial, LabelVolume, VoxelArray
 
 from .volume_files import sphere_labels
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from phantoms.volume import LabelVolume, ScusDicomWeighting
+from phantoms.volume.voxels import LabelVolume, ScusDicomWeighting
 
 
 def _mm(values) -> str:

@@ -5,7 +5,7 @@ queries never copy them. ``copy.deepcopy`` (and so ``dataclasses.asdict`` of a
 scene) returns the same :class:`VoxelArray`, which prints as a one-line summary.
 
 Point queries are vectorised: labels by nearest voxel, intensities trilinearly,
-with the numba kernels of :mod:`phantoms.volume_kernels` for large queries and
+with the numba kernels of :mod:`phantoms.volume.kernels` for large queries and
 :func:`scipy.ndimage.map_coordinates` otherwise (or without numba;
 ``SONOFEM_VOLUME_BACKEND=scipy|numba`` forces one). They are plain callables on
 (N, 3) mm arrays, so the scatterer weighting (:mod:`scatterers`) calls them like
@@ -32,7 +32,7 @@ def _numba_kernels():
     try:
         with warnings.catch_warnings():  # numba 0.56's import: importlib.resources noise
             warnings.simplefilter("ignore", DeprecationWarning)
-            from phantoms import volume_kernels
+            from phantoms.volume import kernels as volume_kernels
     except ImportError:  # numba missing: SciPy does it
         return None
     return volume_kernels

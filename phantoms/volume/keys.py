@@ -14,14 +14,14 @@ import numpy as np
 
 from phantoms.errors import SceneWarning
 from phantoms.reader import Section
-from phantoms.volume import (
+from phantoms.volume.files import read_dicom_series, read_volume
+from phantoms.volume.voxels import (
     LabelMaterial,
     LabelVolume,
     ScusDicomWeighting,
     VoxelArray,
     placement_affine,
 )
-from phantoms.volume_io import read_dicom_series, read_volume
 
 MAX_LABEL = 65535
 

@@ -2,7 +2,7 @@
 
 One pass over the points, no temporaries: the affine, the rounding and the eight
 corner weights are computed point by point. Same rules as the SciPy path in
-:mod:`phantoms.volume` (``scipy.ndimage.map_coordinates``), which is used when
+:mod:`phantoms.volume.voxels` (``scipy.ndimage.map_coordinates``), which is used when
 numba is not installed or for small queries. Compiled with ``cache=True`` (numba's
 cache: ``__pycache__`` here, or ``NUMBA_CACHE_DIR``).
 """
