@@ -166,6 +166,31 @@ def simulate_sequence(scene: Scene, depths_mm, *, track: bool = True, base=None,
                   pipeline.simulate(scene, deformation=base.scaled(d / base.depth_mm))
                   for d in depths]
     timings["frames"] = time.perf_counter() - start
+    return sequence_from_frames(frames, track=track, comm=comm, progress=progress,
+                                timings=timings)
+
+
+def sequence_from_frames(frames, *, track: bool = True, comm=None, progress=None,
+                         timings=None) -> Sequence:
+    """The true (and estimated) motion of frames already made, as a :class:`Sequence`.
+
+    Parameters
+    ----------
+    frames : list of sonofem.pipeline.Frame
+        At least two, of increasing depth (e.g. :func:`sonofem.realtime.frame_at` frames
+        at one position: ``sonofem live`` records them).
+    track, comm, progress
+        As for :func:`simulate_sequence`.
+    timings : dict, optional
+        Stage times so far (s); the motion's are added.
+
+    Returns
+    -------
+    Sequence
+    """
+    progress = progress or (lambda message: None)
+    depths = check_depths([f.depth_mm for f in frames], "frames")
+    timings = dict(timings or {})
     image = frames[0].image
     depth, lateral = np.asarray(image.rf_depth_mm), np.asarray(image.rf_lateral_mm)
     points = image_grid_points(depth, lateral)
