@@ -3,8 +3,8 @@
 One probe is shared by every tab (one scanner, several screens). Inputs from any tab
 set the target pose; one render task makes the frame at the newest target (inputs
 that arrive during a frame are merged: the next frame is at the latest pose) in a
-worker thread and sends it to every tab that is not still receiving the previous
-one, so a slow or vanished tab costs the others nothing.
+worker thread and sends it to every tab; a tab still receiving a frame gets only the
+newest one after it, so a slow or vanished tab costs the others nothing.
 
 Frames go as binary WebSocket messages: a 4-byte little-endian header length, the
 JSON header (pose, force, axes, timings) and the grey pixels (uint8, row-major,
@@ -188,7 +188,7 @@ class LiveState:
     async def render_loop(self) -> None:
         """Make a frame whenever the target moved (or the display changed), send it."""
         loop = asyncio.get_running_loop()
-        rendered_pose = None
+        rendered_pose, sent_acks = None, {}
         while True:
             await self.wake.wait()
             self.wake.clear()
@@ -196,9 +196,12 @@ class LiveState:
                 continue
             pose = self.target
             same = rendered_pose == (pose.slide_mm, pose.depth_mm)
+            acks = dict(self.ack)
+            if same and acks != sent_acks:  # an input that did not move it (at a limit)
+                self.redisplay = True
             if self.frozen or (same and not self.redisplay):
                 continue
-            acks = dict(self.ack)
+            sent_acks = acks
             received = time.perf_counter()
             if same:
                 self.redisplay = False
@@ -213,12 +216,15 @@ class LiveState:
                         server_ms=1e3 * (encode_start - received))
             pixels = rendered.pixels.tobytes()
             for ws, client in list(self.clients.items()):
-                if client["busy"] or ws.closed:
-                    continue  # still receiving the last frame: this one is skipped for it
+                if ws.closed:
+                    continue
                 head = json.dumps(dict(meta, ack=acks.get(client["id"]))).encode()
+                data = struct.pack("<I", len(head)) + head + pixels
+                if client["busy"]:  # still receiving a frame: it gets the newest one next
+                    client["next"] = data
+                    continue
                 client["busy"] = True
-                asyncio.ensure_future(_send(ws, client, struct.pack("<I", len(head)) + head
-                                            + pixels))
+                asyncio.ensure_future(_send(ws, client, data))
             meta["timings_ms"] = dict(meta["timings_ms"],
                                       encode=1e3 * (time.perf_counter() - encode_start))
             self.last_meta = meta
@@ -226,8 +232,11 @@ class LiveState:
 
 
 async def _send(ws, client: dict, data: bytes) -> None:
+    """Send a frame, then the newest one made meanwhile (frames in between are dropped)."""
     try:
-        await ws.send_bytes(data)
+        while data is not None:
+            await ws.send_bytes(data)
+            data = client.pop("next", None)
     except (ConnectionError, RuntimeError):
         pass  # the tab went away: its socket handler removes it
     finally:

@@ -14,6 +14,7 @@
   const live = {
     frames: 0, latencies: [], coalesced: 0, meta: null, pixels: null, drawnAt: [],
     errors: [], ready: false, client: null, limits: null, lastMessage: null,
+    timings: [],  // per frame: the server's timings_ms, server_ms and the page's draw_ms
   };
   window.sonofemLive = live;
 
@@ -48,6 +49,7 @@
     pending.set(id, performance.now());
     send(Object.assign({ type: "pose", id: id }, change));
   }
+  live._sendPose = sendPose;  // what drag, wheel, keys and sliders call (benchmarks too)
 
   function showPhase(phase) {
     const el = $("phase");
@@ -104,8 +106,12 @@
     const n = new DataView(buffer).getUint32(0, true);
     const meta = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 4, n)));
     const pixels = new Uint8Array(buffer, 4 + n);
+    const t0 = performance.now();
     draw(meta, pixels);
     const now = performance.now();
+    live.timings.push(Object.assign({ server_ms: meta.server_ms, draw_ms: now - t0 },
+      meta.timings_ms));
+    if (live.timings.length > 2000) live.timings.shift();
     live.frames += 1;
     live.meta = meta;
     live.pixels = pixels;
