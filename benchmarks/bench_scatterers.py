@@ -33,6 +33,7 @@ thread, 7 interleaved rounds, in process, extraction only).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import subprocess
@@ -142,30 +143,73 @@ def startup() -> list[str]:
     return rows
 
 
-def end_to_end(repeats: int) -> list[str]:
-    rows = ["| case | scatterers | wall s (median, min) | CPU s (median) | SCUS s | "
-            "CPU / SCUS |", "|---|---:|---:|---:|---:|---:|"]
+GNU_TIME = Path("/usr/bin/time")
+
+
+def _run(cmd, env=None) -> tuple[float, float, float]:
+    """Wall s, CPU s (user + sys) and peak RSS MiB of one whole process.
+
+    Through GNU time (``/usr/bin/time``, Debian package ``time``) when present: a
+    child forked from this (large) Python process would count this process's memory in
+    its peak. Without it the peak is ``os.wait4``'s, floored at this process's size.
+    """
+    env = env or os.environ
+    with tempfile.NamedTemporaryFile("r") as report:
+        timed_cmd = ([str(GNU_TIME), "-q", "-f", "%e %U %S %M", "-o", report.name, *cmd]
+                     if GNU_TIME.exists() else list(cmd))
+        w0 = time.perf_counter()
+        proc = subprocess.Popen(timed_cmd, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, env=env)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - w0
+        if status != 0:
+            raise RuntimeError(f"{cmd} failed with status {status}")
+        if GNU_TIME.exists():
+            e, u, sy, kb = (float(v) for v in report.read().split()[-4:])
+            return wall, u + sy, kb / 1024
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+
+
+def end_to_end(repeats: int, scus: str | None = None, mode: str = "SPACE") -> list[str]:
+    """``sonofem scatterers`` from process start to file written, and SCUS alternately.
+
+    With ``scus`` (a SCUS binary), each round runs sonofem then SCUS on the same scene
+    (SCUS writes the scene's OutFile, here in a temporary folder); the ratios are taken
+    round by round (paired), then their median.
+    """
+    rows = ["| case | scatterers | sonofem CPU s | sonofem wall s | sonofem peak MiB | "
+            "SCUS CPU s | SCUS wall s | SCUS peak MiB | CPU ratio | wall ratio |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     exe = Path(sys.executable).with_name("sonofem")
     for name, samples in (("27/cell", 27), ("125/cell", 125)):
-        walls, cpus = [], []
         with tempfile.TemporaryDirectory() as tmp:
+            scene = json.loads((SCENES / f"scus_speed_{samples}.json").read_text())
+            scene["OutFile"] = {"Mode": mode, "Name": str(Path(tmp) / "scus.txt")}
+            path = Path(tmp) / "scene.json"
+            path.write_text(json.dumps(scene))
             out = Path(tmp) / "s.txt"
-            cmd = [str(exe), "scatterers", str(SCENES / f"scus_speed_{samples}.json"), "-o",
-                   str(out), "--mode", "SPACE", "--overwrite"]
-            for i in range(repeats + 1):
-                w0 = time.perf_counter()
-                proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=os.environ)
-                _, status, usage = os.wait4(proc.pid, 0)
-                wall = time.perf_counter() - w0
-                if status != 0:
-                    raise RuntimeError(f"{cmd} failed with status {status}")
-                if i:  # the first run warms the file cache
-                    walls.append(wall)
-                    cpus.append(usage.ru_utime + usage.ru_stime)
-            n = sum(1 for _ in open(out)) - 83
-        scus = SCUS_E2E_S[name]
-        rows.append(f"| {name}, SPACE text | {n:,} | {np.median(walls):.2f} ({min(walls):.2f}) | "
-                    f"{np.median(cpus):.2f} | {scus} | {np.median(cpus) / scus:.2f} |")
+            ours = [str(exe), "scatterers", str(path), "-o", str(out), "--overwrite"]
+            a, b = [], []
+            for i in range(repeats + 1):  # the first round warms the caches
+                ra = _run(ours)
+                rb = _run([scus, str(path)], dict(os.environ, OMP_NUM_THREADS="1")) if scus \
+                    else None
+                if i:
+                    a.append(ra)
+                    b.append(rb)
+            n = sum(1 for _ in open(out)) - (83 if mode != "RAW" else 0)
+        med = np.median(np.array(a), axis=0)
+        cells = [f"{med[1]:.3f}", f"{med[0]:.3f}", f"{med[2]:.0f}"]
+        if scus:
+            ref = np.array(b)
+            ratio = np.median(np.array(a) / ref, axis=0)
+            refm = np.median(ref, axis=0)
+            cells += [f"{refm[1]:.3f}", f"{refm[0]:.3f}", f"{refm[2]:.0f}", f"{ratio[1]:.2f}",
+                      f"{ratio[0]:.2f}"]
+        else:
+            scus_s = SCUS_E2E_S[name]
+            cells += [f"({scus_s}, reference/scus.md)", "-", "-", f"{med[1] / scus_s:.2f}", "-"]
+        rows.append(f"| {name}, {mode} text | {n:,} | " + " | ".join(cells) + " |")
     return rows
 
 
@@ -280,19 +324,26 @@ def main() -> None:
     parser.add_argument("--speckle", action="store_true", help="speckle SNR per tile")
     parser.add_argument("--tiles", action="store_true", help="tile spacing statistics")
     parser.add_argument("--deform", action="store_true", help="deformation update rows")
+    parser.add_argument("--scus", metavar="PATH", help="a SCUS binary (built -O3, outside this "
+                        "tree: docs/bench-scatterers.md): run side by side, end to end")
+    parser.add_argument("--only-e2e", action="store_true", help="the end-to-end table only")
     args = parser.parse_args()
-    import numba
+    from importlib.metadata import version
 
     print(f"# machine: nproc={os.cpu_count()}, CPU: {cpu_model()}, numpy {np.__version__}, "
-          f"numba {numba.__version__}, Python {platform.python_version()}")
+          f"numba {version('numba')}, Python {platform.python_version()}")
     when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     print(f"# {when}, load average {os.getloadavg()[0]:.1f} at start (shared machine)\n")
+    if args.only_e2e:
+        print("## end to end: sonofem scatterers vs SCUS, whole process (target: <= SCUS)\n")
+        print("\n".join(end_to_end(args.e2e_repeats, args.scus)) + "\n")
+        return
     print("## in process, Cube weighting (target: CPU <= 0.7 x SCUS)\n")
     print("\n".join(in_process(args.repeats)) + "\n")
     print("## numba start-up (fresh processes, 27/cell case)\n")
     print("\n".join(startup()) + "\n")
     print("## end to end: sonofem scatterers, SPACE text (target: <= SCUS)\n")
-    print("\n".join(end_to_end(args.e2e_repeats)) + "\n")
+    print("\n".join(end_to_end(args.e2e_repeats, args.scus)) + "\n")
     print("## 10^12-cell grid (1 m cube, 0.1 mm cells), thesis zone, 8/cell (SCUS aborts)\n")
     print("\n".join(tera(max(3, args.repeats // 3))) + "\n")
     if args.tiles:
