@@ -21,13 +21,17 @@ dynamic receive F# 1.5; points are moved under it (shift invariant). The model i
   their cell; the model: 4 speckle realisations (200k scatterers, 12 x 26 mm,
   elevation +-3 mm), the mean over the central 8 mm. Both in 1 mm bins from 1 to
   25 mm, each normalised to its mean over the bins, dB. Target: within 1.5 dB.
+* ``backend`` (not in the default parts): the SIMUS backend's lateral point widths
+  with lines 0.05 mm apart (one column each) and 0.3 mm apart (three columns, the scan
+  before issue 30), points 0.16 mm off the centre, against the reference.
 * ``speckle``: speckle size (FWHM of the intensity autocovariance). Reference: for
   fully developed speckle the intensity autocovariance is ``|R_h|^2``, ``R_h`` the
   autocorrelation of the complex point response summed over elevation (Wagner et
   al. 1983, IEEE Trans. Sonics Ultrason. 30:156), from the point responses at
   elevations 0-2.5 mm (step 0.5, mirrored) within +-1 mm of each depth; the model:
-  ``imaging.metrics.speckle_size_mm`` in 4 mm bands around each depth, mean of 4
-  realisations (10 scatterers per resolution cell). Target: within 10 %.
+  ``imaging.metrics.speckle_size_mm`` in 4 mm bands around each depth (the band's
+  quadratic depth trend of log intensity divided out), mean of 4 realisations (10
+  scatterers per resolution cell). Target: within 10 %.
 """
 
 from __future__ import annotations
@@ -169,9 +173,40 @@ def speckle_model(seeds=(0, 1, 2, 3)):
         row = []
         for zs in POINT_DEPTHS:
             rows = (z >= max(zs - 2.0, 0.5)) & (z < zs + 2.0)
-            row.append(metrics.speckle_size_mm(image.envelope[rows], dx, dz))
+            env = image.envelope[rows]
+            # the beam's brightness changes with depth (up to 5 dB/mm near the face): a
+            # quadratic fit to the log of the row-mean intensity is divided out first, or
+            # the trend widens the autocovariance along depth
+            log_i = np.log((env ** 2).mean(axis=1))
+            trend = np.polyval(np.polyfit(z[rows], log_i, 2), z[rows])
+            row.append(metrics.speckle_size_mm(env / np.exp(trend / 2)[:, None], dx, dz))
         sizes.append(row)
     return np.mean(sizes, axis=0), np.std(sizes, axis=0)
+
+
+def backend_widths(line_pitch_mm, columns, offset_mm):
+    """The SIMUS backend's point widths (points ``offset_mm`` off the centre line), mm."""
+    import dataclasses
+    import io
+    import warnings
+
+    from imaging.simus import simulate_simus
+
+    settings = dataclasses.replace(MODEL, model="simus", line_pitch_mm=line_pitch_mm,
+                                   columns_per_line=columns)
+    pos = np.array([[offset_mm, 0.0, zs] for zs in POINT_DEPTHS])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the undersampling warning, expected at 0.3 mm
+        image = simulate_simus(pos, np.ones(len(pos)), width_mm=2.1, depth_mm=ZONE_DEPTH_MM,
+                               settings=settings, stream=io.StringIO())
+    dz, dx = image.rf_spacing_mm
+    out = []
+    for zs in POINT_DEPTHS:
+        rows = np.flatnonzero(np.abs(image.rf_depth_mm - zs) < 0.6)
+        sub = image.envelope[rows]
+        i, j = np.unravel_index(np.argmax(sub), sub.shape)
+        out.append(metrics.fwhm(image.envelope[rows[0] + i], dx))
+    return out
 
 
 def pct(model, ref):
@@ -247,6 +282,19 @@ def main(argv=None):
                          worst[0] <= 10))
         verdicts.append(("speckle size axial", "within 10 %", f"worst {worst[1]:.1f} %",
                          worst[1] <= 10))
+    if "backend" in parts:
+        ref = point_widths_reference(cached("points", lambda: reference_points(line),
+                                            args.refresh))
+        fine = backend_widths(0.05, 1, 0.16)
+        coarse = backend_widths(0.3, 3, 0.16)
+        print("\nThe SIMUS backend (imaging/simus.py), points 0.16 mm off the centre, lateral "
+              "FWHM (mm) against the reference\n")
+        print("| depth mm | reference | backend, lines 0.05 mm, 1 column | diff | backend, lines "
+              "0.3 mm, 3 columns | diff |")
+        print("|---:|---:|---:|---:|---:|---:|")
+        for zs, (rl, _), f, c in zip(POINT_DEPTHS, ref, fine, coarse, strict=True):
+            print(f"| {zs:g} | {rl:.3f} | {f:.3f} | {pct(f, rl):+.1f} % | {c:.3f} | "
+                  f"{pct(c, rl):+.1f} % |")
     print("\n| criterion | target | measured | verdict |\n|---|---|---|---|")
     for name, target, measured, ok in verdicts:
         print(f"| {name} | {target} | {measured} | {'met' if ok else 'MISSED'} |")

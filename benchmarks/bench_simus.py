@@ -65,7 +65,10 @@ DEPTHS = (5.0, 10.0, 15.0, 20.0, 25.0)
 BANDS = ((5.0, 10.0), (10.0, 15.0), (15.0, 20.0), (20.0, 25.0))
 ZONE_DEPTH_MM = 28.0
 HALF_HEIGHT_MM = 0.75
-SETTINGS = settings_for_probe("L11-5v", transmit_focus_mm=15.0, model="simus")
+# the scan of the cached images: lines one element pitch (0.3 mm) apart, 3 columns each
+# (issue 30: that undersamples the beam; benchmarks/bench_scanner.py is shift invariant)
+SETTINGS = settings_for_probe("L11-5v", transmit_focus_mm=15.0, model="simus", line_pitch_mm=0.3,
+                              columns_per_line=3)
 
 #: Resolution cell at the focus (FWHM_x FWHM_y sigma_z, mm^3) that sets the speckle
 #: scatterer count: the Gaussian-beam model's of 2026-12-14, frozen so that the

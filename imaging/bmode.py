@@ -311,9 +311,10 @@ def _baseband(positions, amplitudes, psf, settings, depth_axis, lateral_axis):
         baseband = _convolve(scatterer_map, psf, depth_axis, lateral_axis)
     else:  # lateral already in the splat: the axial convolution only
         kz = _gaussian_kernel(psf.sigma_axial_mm, depth_axis.step_mm)
-        out = signal.fftconvolve(scatterer_map, kz[:, None], mode="same", axes=0)
         pz, px = depth_axis.pad, lateral_axis.pad
-        baseband = out[pz:pz + depth_axis.n, px:px + lateral_axis.n]
+        source = scatterer_map[:, px:px + lateral_axis.n]  # axial: the columns do not mix
+        out = signal.fftconvolve(source, kz[:, None], mode="same", axes=0)
+        baseband = out[pz:pz + depth_axis.n]
     return baseband, n_used
 
 

@@ -46,14 +46,17 @@ from imaging.simus import simulate_simus
 from phantoms.probes import settings_for_probe
 
 OUT = notebook.output_dir()
-SIMUS = settings_for_probe("L11-5v", transmit_focus_mm=15.0, model="simus")
+# scan lines 0.1 mm apart, 3 RF columns each (0.3 mm, one element pitch, undersamples
+# the 0.33 mm beam: point widths then depend on where the points fall, issue 30)
+SIMUS = settings_for_probe("L11-5v", transmit_focus_mm=15.0, model="simus", line_pitch_mm=0.1,
+                           columns_per_line=3)
 CONV = settings_for_probe("L11-5v", transmit_focus_mm=15.0)
 DEPTHS = (5.0, 10.0, 15.0, 20.0, 25.0)
 
 # %% [markdown]
 # ## Point targets at 5-25 mm
 #
-# One focused transmit per scan line (0.3 mm apart) at 15 mm, F# 2; dynamic
+# One focused transmit per scan line (0.1 mm apart) at 15 mm, F# 2; dynamic
 # receive at F# 1.5.
 
 # %%
