@@ -258,13 +258,29 @@ def test_live_tabs_malformed_messages_and_save(live):
                         == "saved":
                     saved = json.loads(msg.data)
                     break
+            # record a compression: 3 frames pressed 0.25 mm apart
+            await a.send_str(json.dumps({"type": "record", "on": True}))
+            for d in (0.25, 0.5, 0.75):
+                await a.send_str(json.dumps({"type": "pose", "id": f"r{d}", "depth_mm": d}))
+                while True:  # wait for that frame before the next press
+                    msg = await asyncio.wait_for(a.receive(), 20)
+                    if msg.type == aiohttp.WSMsgType.BINARY and f'"ack": "r{d}"' in \
+                            msg.data[4:4 + int.from_bytes(msg.data[:4], "little")].decode():
+                        break
+            await a.send_str(json.dumps({"type": "record", "on": False}))
+            while True:
+                msg = await asyncio.wait_for(a.receive(), 60)
+                if msg.type == aiohttp.WSMsgType.TEXT and json.loads(msg.data)["type"] \
+                        == "recorded":
+                    recorded = json.loads(msg.data)
+                    break
             await a.close()
-            return got, saved
+            return got, saved, recorded
 
-    got, saved = asyncio.run(tabs())
+    got, saved, recorded = asyncio.run(tabs())
     after = status(url)
     assert got["a"]["ack"] == "7" and got["b"]["ack"] is None
-    assert after["state"] == "ready" and after["depth_mm"] == 0.5
+    assert after["state"] == "ready" and after["depth_mm"] == 0.75  # the last press
     log = live["log"].read_text()
     assert log.count("ignored a malformed control message") == 5, log
     import h5py
@@ -275,6 +291,24 @@ def test_live_tabs_malformed_messages_and_save(live):
         assert h5.attrs["depth_mm"] == 0.5
         assert h5.attrs["force_N"] == pytest.approx(got["a"]["force_n"], rel=1e-12)
         assert h5["bmode"].shape == (got["a"]["height"], got["a"]["width"])
+
+    # the recorded compression, as `sonofem elastography` writes it, truth included
+    assert recorded.get("frames") == 3, recorded
+    seq_path = tmp_path / "saved" / "sequence_000" / "sequence.h5"
+    assert str(seq_path) in recorded["paths"]
+    force, uy = physics(tmp_path, live["scene"], 0.0, 1.0)
+    with h5py.File(seq_path) as h5:
+        np.testing.assert_allclose(h5["frames/depth_mm"][()], [0.25, 0.5, 0.75])
+        np.testing.assert_allclose(h5["frames/force_n"][()], force * np.array([0.25, 0.5, 0.75]),
+                                   rtol=1e-9)  # linear response: force proportional to depth
+        depth, lateral = h5["axes/depth_mm"][()], h5["axes/lateral_mm"][()]
+        u = h5["truth/displacement_mm"][()]  # (2 pairs, axial/lateral, Nz, Nx)
+    # frame 0 sees the inclusion's centre 5 - 0.25 (1 - |u_y|/mm) mm deep; each 0.25 mm
+    # step moves it 0.25 (1 - |u_y|/mm) mm up (axial displacement negative)
+    step = 0.25 * (1.0 - uy)
+    i = int(np.argmin(np.abs(depth - (12.0 - INCLUSION_CENTRE_MM[1] - step))))
+    j = int(np.argmin(np.abs(lateral)))
+    assert u[0, 0, i, j] == pytest.approx(-step, abs=0.02)
 
 
 def test_live_bad_input_exits_2_with_one_line(live, tmp_path):

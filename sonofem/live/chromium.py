@@ -22,7 +22,7 @@ from pathlib import Path
 import aiohttp
 
 KEY_CODES = {"ArrowLeft": 37, "ArrowUp": 38, "ArrowRight": 39, "ArrowDown": 40,
-             "f": 70, "p": 80, "s": 83, "w": 87}
+             "f": 70, "p": 80, "r": 82, "s": 83, "w": 87}
 
 
 def find_chromium() -> str | None:

@@ -27,6 +27,7 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 from aiohttp import WSMsgType, web
 
 from phantoms import SceneError
@@ -65,6 +66,7 @@ class LiveState:
         self.last_meta: dict = {}
         self.redisplay = False
         self.response = None
+        self.recording: list | None = None  # frames while recording a sequence
 
     @property
     def fps(self) -> float:
@@ -142,6 +144,8 @@ class LiveState:
                 self.poke()
             elif kind == "save":
                 await self.save(ws)
+            elif kind == "record":
+                await self.record(bool(msg.get("on", self.recording is None)))
             else:
                 raise ValueError(f"unknown type {kind!r}")
         except (ValueError, TypeError, KeyError, AttributeError) as exc:
@@ -183,6 +187,32 @@ class LiveState:
               flush=True)
         await ws.send_str(json.dumps({"type": "saved", "paths": [str(p) for p in paths]}))
 
+    async def record(self, on: bool) -> None:
+        """Start recording frames, or stop and write ``sequence.h5`` (as ``elastography``)."""
+        if on:
+            self.recording = []
+            await self.broadcast_json({"type": "recording", "on": True})
+            return
+        frames, self.recording = self.recording or [], None
+        await self.broadcast_json({"type": "recording", "on": False})
+        kept = compression_frames(frames)
+        if len(kept) < 2:
+            await self.broadcast_json({"type": "recorded", "error": (
+                f"{len(frames)} frames recorded, {len(kept)} of them a compression (deeper "
+                "each frame at the first frame's slide position): a sequence needs 2 or more")})
+            return
+        folder = next_folder(self.output, "sequence")
+        loop = asyncio.get_running_loop()
+        try:
+            paths = await loop.run_in_executor(None, write_recording, kept, folder)
+        except (SceneError, OSError) as exc:
+            await self.broadcast_json({"type": "recorded", "error": str(exc)})
+            return
+        print(f"sonofem live: recorded {len(kept)} frames to {folder}", file=sys.stderr,
+              flush=True)
+        await self.broadcast_json({"type": "recorded", "paths": [str(p) for p in paths],
+                                   "frames": len(kept), "recorded": len(frames)})
+
     # -- the render task --------------------------------------------------------------
 
     async def render_loop(self) -> None:
@@ -210,6 +240,8 @@ class LiveState:
                 self.redisplay = False
                 rendered = await loop.run_in_executor(self.pool, self.probe.render, pose)
             rendered_pose = (pose.slide_mm, pose.depth_mm)
+            if self.recording is not None and not same and len(self.recording) < MAX_RECORDED:
+                self.recording.append(rendered.frame)
             encode_start = time.perf_counter()
             self.frames += 1
             meta = dict(rendered.meta, type="frame", frame=self.frames, fps=round(self.fps, 2),
@@ -229,6 +261,33 @@ class LiveState:
                                       encode=1e3 * (time.perf_counter() - encode_start))
             self.last_meta = meta
             self.frame_times.append(time.perf_counter())
+
+
+MAX_RECORDED = 300
+"""Frames kept while recording (each holds its scatterers, RF and image: about 1 MB)."""
+
+
+def compression_frames(frames) -> list:
+    """The recorded frames that form a compression: deeper each one, at the first's slide."""
+    kept = []
+    for f in frames:
+        if kept and not np.allclose(f.scene.zone.position_mm, kept[0].scene.zone.position_mm):
+            continue
+        if not kept or f.depth_mm > kept[-1].depth_mm:
+            kept.append(f)
+    return kept
+
+
+def write_recording(frames, folder) -> list[Path]:
+    """``sequence.h5`` with the true motion (no speckle tracking), strain PNGs and GIF."""
+    from sonofem import elastography, elastography_io
+    from sonofem.output import staged_directory
+
+    seq = elastography.sequence_from_frames(frames, track=False)
+    folder = Path(folder)
+    with staged_directory(folder) as stage:
+        names = [p.name for p in elastography_io.write_sequence(seq, stage)]
+    return [folder / n for n in names]
 
 
 async def _send(ws, client: dict, data: bytes) -> None:

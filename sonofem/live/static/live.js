@@ -78,6 +78,13 @@
     } else if (msg.type === "frozen") {
       $("freeze").classList.toggle("on", msg.on);
       $("freeze").textContent = msg.on ? "unfreeze" : "freeze";
+    } else if (msg.type === "recording") {
+      $("record").classList.toggle("on", msg.on);
+      $("record").textContent = msg.on ? "stop recording" : "record";
+      if (msg.on) $("message").textContent = "recording: press deeper to record a compression";
+    } else if (msg.type === "recorded") {
+      $("message").textContent = msg.error ? `not recorded: ${msg.error}` :
+        `recorded ${msg.frames} of ${msg.recorded} frames:\n${msg.paths.join("\n")}`;
     } else if (msg.type === "saved") {
       $("message").textContent = msg.error ? `save failed: ${msg.error}` :
         `saved ${msg.paths.join("\n")}`;
@@ -244,6 +251,7 @@
       case "ArrowUp": case "w": case "W": change = { ddepth_mm: -0.1 }; break;
       case "f": case "F": send({ type: "freeze" }); break;
       case "p": case "P": send({ type: "save" }); break;
+      case "r": case "R": send({ type: "record" }); break;
       default: return;
     }
     ev.preventDefault();
@@ -283,6 +291,7 @@
   $("dr").addEventListener("input", display);
   $("freeze").addEventListener("click", () => send({ type: "freeze" }));
   $("save").addEventListener("click", () => send({ type: "save" }));
+  $("record").addEventListener("click", () => send({ type: "record" }));
 
   connect();
   canvas.focus();
