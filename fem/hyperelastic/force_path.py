@@ -62,7 +62,7 @@ def walk_forces(model, forces_n, *, progress=None, rtol=1e-6, first_step_mm=0.5,
         if not (np.isfinite(f) and f > 0):
             raise SceneError(f"force must be a finite number > 0 N, got {f}", "Force")
     limit = 0.95 * model.volume.grid.dimension_mm[1]
-    model._start_path()
+    model.start_path()
     known = [(0.0, 0.0)]  # accepted (depth mm, force N), the current state last
     results = {}
     start = time.perf_counter()
@@ -73,7 +73,7 @@ def walk_forces(model, forces_n, *, progress=None, rtol=1e-6, first_step_mm=0.5,
                 step = _walk_until(model, target, known, limit, progress, step,
                                    min_step_mm, max_step_mm)
             depth = _refine(model, target, known, progress, rtol)
-            results[target] = model._deformation(depth)
+            results[target] = model.deformation_at(depth)
     finally:
         model.timings["newton_s"] = time.perf_counter() - start
     return [results[f] for f in forces]
@@ -82,8 +82,8 @@ def walk_forces(model, forces_n, *, progress=None, rtol=1e-6, first_step_mm=0.5,
 def _accept(model, depth, its, res, seconds, known, progress):
     rep = StepReport(float(depth), int(its), float(res), float(seconds))
     model.report.steps.append(rep)
-    model._accept(rep, progress)
-    known.append((rep.depth_mm, model._reaction_n()))
+    model.accept_step(rep, progress)
+    known.append((rep.depth_mm, model.reaction_n()))
 
 
 def _walk_until(model, target, known, limit, progress, step, min_step_mm, max_step_mm):
@@ -92,7 +92,7 @@ def _walk_until(model, target, known, limit, progress, step, min_step_mm, max_st
     last = {"step": step}
 
     def attempt(t):
-        return model._attempt(base + t)
+        return model.attempt_step(base + t)
 
     def on_step(rep, is_stop):
         last["step"] = rep.depth_mm - (known[-1][0] - base)
@@ -132,7 +132,7 @@ def _refine(model, target, known, progress, rtol):
         # a step back starts from the deeper state's contact set: the active set releases
         # the points the face would pull (fem.hyperelastic.model.HyperelasticFEM._update_contact)
         try:
-            its, res = model._attempt(depth)
+            its, res = model.attempt_step(depth)
         except NewtonFailure as exc:
             raise FemSolverError(f"neo-Hookean model: force search failed at {depth:.4g} mm "
                                  f"({exc})") from None

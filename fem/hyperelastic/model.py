@@ -341,7 +341,7 @@ class HyperelasticFEM(FEM):
 
     # -- solve ----------------------------------------------------------------------------
 
-    def _reaction_n(self) -> float:
+    def reaction_n(self) -> float:
         """Push force (N) from the residual at the contact y-dofs, whole block."""
         self._v_r.x.array[:] = 0.0
         self._v_r.x.array[self._contact_dofs] = 1.0
@@ -349,7 +349,7 @@ class HyperelasticFEM(FEM):
         force = self.comm.allreduce(local, op=MPI.SUM)
         return float(-force * 2 ** len(self.volume.symmetry_planes))
 
-    def _attempt(self, depth, final=True):
+    def attempt_step(self, depth, final=True):
         """Newton at ``depth`` from the last accepted state (secant predictor first).
 
         ``final``: the contact set is iterated to its fixed point (every requested depth);
@@ -402,7 +402,8 @@ class HyperelasticFEM(FEM):
         u.x.array[:] = last
         raise error
 
-    def _accept(self, rep, progress):
+    def accept_step(self, rep, progress):
+        """Keep the state of the converged step ``rep`` (PathReport entry) as the last one."""
         self.newton.restore_factor_solver()
         self._history.append((rep.depth_mm, self._u.x.array.copy()))
         del self._history[:-2]
@@ -410,7 +411,8 @@ class HyperelasticFEM(FEM):
             progress(f"neo-Hookean step to {rep.depth_mm:.4g} mm: {rep.iterations} Newton "
                      f"iterations, relative residual {rep.residual:.2e}, {rep.seconds:.2f} s")
 
-    def _start_path(self):
+    def start_path(self):
+        """Start a load path at depth 0 (a fresh report, the unloaded state)."""
         self._u.x.array[:] = 0.0
         self._history = [(0.0, self._u.x.array.copy())]
         self.report = PathReport()
@@ -419,7 +421,7 @@ class HyperelasticFEM(FEM):
 
     def _walk(self, stops, on_stop, progress, after=None, settle_stops_only=False, **steps):
         def on_step(rep, is_stop):
-            self._accept(rep, progress)
+            self.accept_step(rep, progress)
             if after is not None:
                 after(rep)
             if is_stop:
@@ -428,10 +430,10 @@ class HyperelasticFEM(FEM):
         start = time.perf_counter()
         if self.edge_radius_mm > 0:
             steps.setdefault("easy_iterations", ROUNDED_EASY_ITERATIONS)
-        attempt = self._attempt
+        attempt = self.attempt_step
         if settle_stops_only and self.edge_radius_mm > 0:
             def attempt(depth):
-                return self._attempt(depth, final=any(abs(depth - s) < 1e-12 for s in stops))
+                return self.attempt_step(depth, final=any(abs(depth - s) < 1e-12 for s in stops))
         try:
             walk(stops, attempt, on_step=on_step, report=self.report, **steps)
         except NewtonFailure as exc:
@@ -470,8 +472,8 @@ class HyperelasticFEM(FEM):
             if d <= 0:
                 raise SceneError("the neo-Hookean load path needs depths > 0 mm", "Indentation")
         results = {}
-        self._start_path()
-        self._walk(sorted(set(depths)), lambda d: results.__setitem__(d, self._deformation(d)),
+        self.start_path()
+        self._walk(sorted(set(depths)), lambda d: results.__setitem__(d, self.deformation_at(d)),
                    progress, settle_stops_only=True, first_step_mm=first_step_mm,
                    min_step_mm=min_step_mm, max_step_mm=max_step_mm)
         return [results[d] for d in depths]
@@ -490,7 +492,7 @@ class HyperelasticFEM(FEM):
         if not (np.isfinite(force_n) and force_n > 0):
             raise SceneError(f"force must be a finite number > 0 N, got {force_n}", "Force")
         limit = 0.95 * self.volume.grid.dimension_mm[1]
-        self._start_path()
+        self.start_path()
         bracket = []
 
         class _Bracketed(Exception):
@@ -499,7 +501,7 @@ class HyperelasticFEM(FEM):
         forces = [(0.0, 0.0)]
 
         def after(rep):
-            forces.append((rep.depth_mm, self._reaction_n()))
+            forces.append((rep.depth_mm, self.reaction_n()))
             if forces[-1][1] >= force_n:
                 bracket.extend(forces[-2:])
                 raise _Bracketed
@@ -514,32 +516,32 @@ class HyperelasticFEM(FEM):
         (d0, f0), (d1, f1) = bracket
         for _ in range(30):
             if abs(f1 / force_n - 1.0) <= rtol:
-                return self._deformation(d1)
+                return self.deformation_at(d1)
             depth = d0 + (force_n - f0) * (d1 - d0) / (f1 - f0)
             try:
-                its, res = self._attempt(depth)
+                its, res = self.attempt_step(depth)
             except NewtonFailure as exc:
                 raise FemSolverError(f"neo-Hookean model: force search failed at {depth:.4g} mm "
                                      f"({exc})") from None
             self.report.steps.append(StepReport(depth, its, res, 0.0))
-            self._accept(self.report.steps[-1], progress)
-            f = self._reaction_n()
+            self.accept_step(self.report.steps[-1], progress)
+            f = self.reaction_n()
             if f < force_n:
                 d0, f0 = depth, f
             else:
                 d1, f1 = depth, f
             if abs(f / force_n - 1.0) <= rtol:
-                return self._deformation(depth)
+                return self.deformation_at(depth)
         raise FemSolverError(f"neo-Hookean model: the force search did not reach {force_n} N")
 
-    def _deformation(self, depth) -> NonlinearDeformation:
+    def deformation_at(self, depth) -> NonlinearDeformation:
         """The current state (converged at ``depth`` mm) as a dolfinx-free deformation."""
         start = time.perf_counter()
         report = self.report
         w = dolfinx.fem.Function(self.space)
         w.x.array[:] = self._u.x.array / depth
         field = self._gather(w)
-        force = self._reaction_n()
+        force = self.reaction_n()
         saved = self._u.x.array.copy()
         self.timings["gather_s"] = self.timings.get("gather_s", 0.0) + time.perf_counter() - start
 
