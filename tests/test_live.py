@@ -343,6 +343,46 @@ def test_live_ctrl_c_during_precompute(tmp_path):
     assert not cache.exists() or not any(cache.rglob("*.h5"))  # no cache entry, complete or not
 
 
+def test_live_script_plays_a_trajectory(live, tmp_path):
+    script = tmp_path / "path.json"
+    script.write_text(json.dumps({"poses": [{"t_s": 0.0, "slide_mm": -0.5, "depth_mm": 0.2},
+                                            {"t_s": 0.3, "slide_mm": 0.5, "depth_mm": 0.6}]}))
+    env = dict(os.environ, SONOFEM_CACHE_DIR=str(live["tmp"] / "cache"), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(  # the shared server's cache entry: no precompute
+        [sys.executable, "-m", "sonofem.cli", "live", str(live["scene"]), "--port", "0",
+         "--slide", str(SLIDE_MM), "--max-depth", str(MAX_DEPTH_MM), "--script", str(script)],
+        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = wait_url(proc)
+        end = time.monotonic() + 60
+        while "--script done" not in (line := proc.stderr.readline()):
+            assert line and time.monotonic() < end
+        while status(url)["depth_mm"] != 0.6:  # the last pose's frame
+            assert time.monotonic() < end
+            time.sleep(0.05)
+        final = status(url)
+    finally:
+        stop(proc)
+    assert final["pose"]["slide_mm"] == 0.5 and final["force_n"] > 0
+    assert proc.returncode == 0
+
+
+@pytest.mark.parametrize("text, says", [
+    ("{", "is not JSON"), ('{"poses": []}', 'needs {"poses"'),
+    ('{"poses": [{"t_s": 0, "slide_mm": 0}]}', "poses[0] needs numbers"),
+    ('{"poses": [{"t_s": 1, "slide_mm": 0, "depth_mm": 0}, '
+     '{"t_s": 0, "slide_mm": 0, "depth_mm": 0}]}', "goes back in time")])
+def test_live_script_errors_name_the_entry(tmp_path, text, says):
+    from phantoms import SceneError
+    from sonofem.live.server import load_script
+
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(SceneError, match="--script") as err:
+        load_script(path)
+    assert says in str(err.value)
+
+
 def test_live_ctrl_c_stops_the_server_cleanly(live):
     """Last of the shared server's tests: still serving after them, it stops on Ctrl-C."""
     proc = live["proc"]
