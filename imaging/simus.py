@@ -138,7 +138,10 @@ class _FixedGain:
     reference ``df_ref`` of a distance ``max_distance_mm`` that no kept scatterer
     exceeds (set from the zone, the sub-array and the scan's reach only, so the same
     for every frame of a scene): the same frequencies, the same gain. The step is
-    finer than pymust's own (``FrequencyStep <= 1``), so no time aliasing.
+    finer than pymust's own (``FrequencyStep <= 1``), so no time aliasing. The RF is
+    then divided by that step (in MHz: :attr:`scale`), which makes the gain nearly
+    independent of the reference distance too: a point at 10 mm in a 12 mm and in a
+    26 mm deep zone 3.5 % apart (0.51x without the division).
     """
 
     def __init__(self, pymust, param, max_distance_mm: float, max_delay_s: float):
@@ -148,6 +151,9 @@ class _FixedGain:
         self.pulse_m = float(np.asarray(tp).ravel()[-1]) * param.c
         self.c = float(param.c)
         self.df_ref = self._df(max_distance_mm * 1e-3, max_delay_s)
+        fc = float(param.fc)
+        # the step pymust then uses: Nf = 2 ceil(fc / df) + 1 samples over [0, 2 fc]
+        self.scale = 1.0 / (fc / math.ceil(fc / self.df_ref) * 1e-6)
 
     def _df(self, max_distance_m: float, max_delay_s: float) -> float:
         return 1.0 / 2.0 / (2.0 * (max_distance_m + self.pulse_m) / self.c + max_delay_s)
@@ -178,7 +184,7 @@ def _simus_rf(pymust, x, y, z, rc, delays, apodisation, param, n_samples, gain: 
         x, y, z, rc = (np.append(x, x[0]), np.append(y, 2e-9), np.append(z, z[0]),
                        np.append(rc, 0.0))
     rf, _ = pymust.simus(x, y, z, rc, delays.reshape(1, -1), p, options)
-    rf = np.asarray(rf, dtype=float)
+    rf = np.asarray(rf, dtype=float) * gain.scale
     out = np.zeros((n_samples, rf.shape[1]))
     m = min(n_samples, rf.shape[0])
     out[:m] = rf[:m]

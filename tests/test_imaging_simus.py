@@ -153,3 +153,27 @@ def test_simus_warns_when_lines_undersample_the_beam():
     coarse = dataclasses.replace(L11, line_pitch_mm=0.3, columns_per_line=1)
     with pytest.warns(UndersampledScanWarning, match=r"line pitch 0\.3 mm is more than half"):
         point_peak([[0.0, 0.0, 10.0]], coarse, depth=12.0)
+
+
+def test_simus_focal_zones_match_a_single_focus_at_each_zone():
+    # foci 8 and 18 mm (zones stitched at 13 mm, each zone's rows from its own transmits):
+    # a point at each focus has the lateral width of a single-focus scan focused there,
+    # within 10 % (the target; the rows come from the same transmit, so equal
+    # up to the frequency grid)
+    def lateral(settings):
+        image = simulate_simus(np.array([[0.0, 0.0, 8.0], [0.0, 0.0, 18.0]]), np.ones(2),
+                               width_mm=1.2, depth_mm=20.0, settings=settings,
+                               stream=io.StringIO())
+        out = []
+        for z in (8.0, 18.0):
+            i, _ = peak(image, z)
+            out.append(metrics.fwhm(image.envelope[i], image.rf_spacing_mm[1]))
+        return out
+
+    scan = dict(model="simus", line_pitch_mm=0.1, columns_per_line=2)
+    zones = lateral(settings_for_probe("L11-5v", transmit_focus_mm=(8.0, 18.0), **scan))
+    near = lateral(settings_for_probe("L11-5v", transmit_focus_mm=8.0, **scan))
+    far = lateral(settings_for_probe("L11-5v", transmit_focus_mm=18.0, **scan))
+    assert zones[0] == pytest.approx(near[0], rel=0.10)
+    assert zones[1] == pytest.approx(far[1], rel=0.10)
+    assert far[0] > 1.1 * zones[0]  # the far focus alone is wider at 8 mm
