@@ -68,7 +68,7 @@ def median(values) -> float:
 
 
 async def measure(url: str, seconds: float, presses: int, screenshot: Path | None) -> dict:
-    async with Chromium(width=1000, height=680) as browser:
+    async with Chromium(width=1000, height=760) as browser:
         await browser.open(url)
         await browser.wait_for("window.sonofemLive && sonofemLive.frames >= 1", timeout=600)
         # the driven inputs go through the page's own input path (what a drag calls)

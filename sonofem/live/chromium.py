@@ -45,7 +45,7 @@ class Chromium:
         Window size, px.
     """
 
-    def __init__(self, width: int = 1000, height: int = 680):
+    def __init__(self, width: int = 1000, height: int = 760):
         self.width, self.height = width, height
         self.errors: list[str] = []
         self._ids = itertools.count(1)

@@ -36,7 +36,9 @@
     };
     ws.onclose = () => {
       live.ready = false;
-      showPhase({ state: "closed", message: "the server closed the connection (stopped?)" });
+      const error = lastPhase && lastPhase.state === "error";
+      showPhase({ state: "closed", message: error ? `error: ${lastPhase.message}\n(the server ` +
+        "stopped)" : "the server closed the connection (stopped?)" });
     };
   }
 
@@ -51,7 +53,10 @@
   }
   live._sendPose = sendPose;  // what drag, wheel, keys and sliders call (benchmarks too)
 
+  let lastPhase = null;
+
   function showPhase(phase) {
+    if (phase.state !== "closed") lastPhase = phase;
     const el = $("phase");
     el.classList.toggle("error", phase.state === "error" || phase.state === "closed");
     if (phase.state === "ready") { el.classList.add("hidden"); return; }
@@ -227,11 +232,11 @@
     ctx.fillStyle = grad; ctx.fillRect(x, top, w, h);
     ctx.strokeStyle = "#aaa"; ctx.strokeRect(x - 0.5, top - 0.5, w + 1, h + 1);
     ctx.fillStyle = "#ccc"; ctx.textAlign = "left"; ctx.textBaseline = "middle";
-    const dr = meta.dynamic_range_db, g = meta.gain_db;
-    const n = 4;
-    for (let i = 0; i <= n; i++) {
-      const y = top + (h * i) / n;
-      const db = -g - (dr * i) / n;  // image dB shown at this grey level
+    // grey level v shows image dB = (v - 1) dr - gain: white -gain, black -gain - dr
+    const dr = meta.dynamic_range_db, g = meta.gain_db, hi = -g, lo = -g - dr;
+    const every = dr > 40 ? 10 : 5;
+    for (let db = Math.floor(hi / every) * every; db >= lo - 1e-9; db -= every) {
+      const y = top + h * (hi - db) / dr;
       ctx.beginPath(); ctx.moveTo(x + w, y); ctx.lineTo(x + w + 4, y); ctx.stroke();
       ctx.fillText(db.toFixed(0), x + w + 6, y);
     }
