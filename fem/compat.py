@@ -71,6 +71,9 @@ def quiet_jit():
             with contextlib.redirect_stdout(text), contextlib.redirect_stderr(text):
                 yield
             failed = False
+        except KeyboardInterrupt:  # Ctrl-C, not a compiler error: no build log replayed
+            failed = False
+            raise
         finally:
             _flush(text)
             text.close()

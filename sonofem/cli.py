@@ -16,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from phantoms import SceneError, load_scene
+from phantoms import SceneError, interrupt, load_scene
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+"""Status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
 
 class Progress:
@@ -412,7 +414,12 @@ def _report_warnings(caught) -> None:
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``sonofem`` console script."""
+    """Entry point of the ``sonofem`` console script.
+
+    Without ``argv`` (the console script) an interrupted command ends the process at once
+    with status 130 (:data:`EXIT_INTERRUPTED`); with ``argv`` (tests, notebooks) it returns.
+    """
+    from_console = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["scatterers"]:  # SCUS's job: none of the other commands' parsers/imports
         from sonofem.scatterers_command import build_parser as scatterers_parser
@@ -423,20 +430,59 @@ def main(argv=None) -> int:
     if hasattr(args, "depths"):
         args.depths_given = args.depths is not None
         args.depths = args.depths or "0:4.5:0.5"
+    watchdog = getattr(args, "command", None) in SOLVING_COMMANDS and _is_rank_zero()
+    interrupted = False
     # warnings are collected (dolfinx routes them to logging otherwise) and printed once each
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
+            if watchdog:  # a Ctrl-C inside one long C call is said at once (one line)
+                interrupt.start()
             return args.func(args)
         except (SceneError, ValueError) as exc:
             print(f"sonofem: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
         except KeyboardInterrupt:
+            interrupt.reset()
             print("sonofem: interrupted; no output was written under a final name",
                   file=sys.stderr)
-            return 130
+            interrupted = True
+            return EXIT_INTERRUPTED
         finally:
+            if watchdog:
+                interrupt.stop()
             _report_warnings(caught)
+            if interrupted and from_console:
+                # the outputs are cleaned up already; PETSc's, MPI's and the interpreter's
+                # teardown of a large model took seconds more (measured 2-4 s on a loaded
+                # machine): the process ends now
+                _flush_and_exit(EXIT_INTERRUPTED)
+
+
+def _flush_and_exit(status: int) -> None:
+    import os
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(status)
+
+
+SOLVING_COMMANDS = ("run", "sweep", "elastography", "bench")
+"""Commands that may spend seconds in one factorisation: they start the Ctrl-C watchdog
+(:mod:`phantoms.interrupt`)."""
+
+
+def _is_rank_zero() -> bool:
+    """False on the other ranks of an ``mpirun`` (read from the launcher's environment)."""
+    import os
+
+    for key in ("OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK"):
+        if key in os.environ:
+            return os.environ[key] == "0"
+    return True
 
 
 if __name__ == "__main__":

@@ -279,3 +279,137 @@ class _FirstSolveStops:
 
     def __getattr__(self, name):
         return getattr(self.snes, name)
+
+
+# -- Ctrl-C (finding 5) ----------------------------------------------------------------------
+
+def _interrupted_lines(text: str) -> list[str]:
+    return [line for line in text.splitlines() if line.startswith("sonofem: interrupted")]
+
+
+def test_sigint_during_the_newton_solve_exits_within_2_s(tmp_path):
+    """SIGINT after the first accepted neo-Hookean load step: exit 130 within 2 s, one line,
+    no output folder and no staging folder (was: SIGINT at 9.6 s, exit at 84.9 s).
+
+    A behaviour test, not a benchmark: the bound is the issue's "within 2 s", while the
+    interrupt is honoured at the next Newton or GMRES callback (measured 0.1-0.9 s on a
+    loaded 2-core machine) and the process then ends without PETSc's teardown. The signal
+    is sent once a step is accepted, so it lands inside the Newton solve."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scene = small_scene(tmp_path, depth_mm=3.0, model="neo-hookean")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "sonofem.cli", "run", str(scene), "-o",
+                             str(out)], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    lines = []
+    try:
+        for line in proc.stderr:
+            lines.append(line)
+            if "neo-Hookean step to" in line:
+                break
+        else:
+            pytest.fail("the run ended before a load step: " + "".join(lines))
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=60)[1]
+        elapsed = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, "".join(lines) + rest
+    assert elapsed < 2.0, f"exit {elapsed:.2f} s after SIGINT"
+    assert len(_interrupted_lines(rest)) == 1 and "Traceback" not in rest
+    assert not out.exists() and _left_over(tmp_path) == ["scene.json"]
+
+
+_BLOCKED_CALL = r"""
+import numpy as np
+from phantoms import interrupt
+assert interrupt.start()
+values = np.random.default_rng(0).random(20_000_000)  # 160 MB
+print("ready", flush=True)
+try:
+    with interrupt.uninterruptible("the test's long call", 3.0):
+        np.sort(values, kind="heapsort")  # one C call (seconds), as a factorisation is
+    print("not interrupted", flush=True)
+except KeyboardInterrupt:
+    print("KeyboardInterrupt after the call", flush=True)
+finally:
+    interrupt.stop()
+"""
+
+
+def test_sigint_inside_an_uninterruptible_call_is_said_at_once(tmp_path):
+    """During one long C call in the main thread (a heap sort of 2e7 numbers, seconds,
+    standing for a factorisation) Python's handler cannot run: the watchdog prints the one
+    line at once (within 1 s of the signal, before the call returns) and the interrupt is
+    raised when the call returns."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from .conftest import ROOT
+
+    proc = subprocess.Popen([sys.executable, "-c", _BLOCKED_CALL], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(0.2)  # inside the call
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        said = proc.stderr.readline()
+        said_after = time.monotonic() - sent
+        out, err = proc.communicate(timeout=30)
+        ended_after = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert said == ("sonofem: interrupt: stops after the test's long call (expected about "
+                    "3 s); no output is written\n")
+    assert said_after < 1.0 < ended_after  # said during the call, raised after it
+    assert out.strip() == "KeyboardInterrupt after the call" and err == ""
+
+
+def _raise_sigint_after(module, name, monkeypatch):
+    """Wrap ``module.name`` so that SIGINT arrives right after it returned (Python's own
+    handler then raises KeyboardInterrupt where the command is)."""
+    import signal
+
+    real = getattr(module, name)
+
+    def wrapped(*args, **kwargs):
+        result = real(*args, **kwargs)
+        signal.raise_signal(signal.SIGINT)
+        return result
+
+    monkeypatch.setattr(module, name, wrapped)
+
+
+@pytest.mark.parametrize("stage", ["mesh", "write"])
+def test_sigint_at_a_stage_leaves_nothing(tmp_path, capsys, monkeypatch, stage):
+    """Ctrl-C once the mesh is built (before the solve) or once the first output file is
+    written into the staging folder: exit 130, one line, no final or staging folder."""
+    import signal
+
+    from fem.mesh import volume
+    from sonofem import frame_io
+
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        pytest.skip("SIGINT is not Python's default handler in this process")
+    if stage == "mesh":
+        _raise_sigint_after(volume, "build_axes", monkeypatch)
+    else:
+        _raise_sigint_after(frame_io, "write_frame_png", monkeypatch)
+    scene = small_scene(tmp_path)
+    out = tmp_path / "out"
+    code = cli.main(["run", str(scene), "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INTERRUPTED and len(_interrupted_lines(err)) == 1
+    assert "Traceback" not in err and not out.exists()
+    assert _left_over(tmp_path) == ["scene.json"]

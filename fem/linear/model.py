@@ -26,6 +26,8 @@ from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError
 from fem.evaluation.lattice import TensorField, lattice_positions, sample_centroids_mm
 from fem.mesh.volume import Volume, check_materials
 from fem.solvers import mumps_errors
+from fem.solvers.newton import factorisation_estimate_s
+from phantoms import interrupt
 from phantoms.errors import SceneError, SceneWarning
 
 ELEMENT_DEGREE = {"P1": 1, "P2": 2, "TH": 2}
@@ -280,7 +282,10 @@ class FEM:
         if self._ksp is None:
             self._ksp = self._make_ksp()
             try:
-                self._ksp.setUp()  # the factorisation, reused by every later solve
+                with interrupt.uninterruptible(  # a Ctrl-C stops after it (said at once)
+                        f"the factorisation of the {self.dofs:,}-dof {self.element} system",
+                        factorisation_estimate_s(self.dofs)):
+                    self._ksp.setUp()  # the factorisation, reused by every later solve
             except PETSc.Error as exc:
                 raise FemSolverError(self._failure("factorisation failed", exc)) from None
             finally:

@@ -29,6 +29,8 @@ from fem.linear.model import ELEMENT_DEGREE, displacement_form
 from fem.mesh.probe import Probe
 from fem.mesh.volume import Volume, build_axes
 from fem.presets import MeshSizes
+from fem.solvers.newton import factorisation_estimate_s
+from phantoms import interrupt
 from phantoms.errors import SceneError
 from phantoms.phantom import Phantom
 from phantoms.scene import Grid
@@ -276,8 +278,12 @@ def _factorise(A):
     ksp.setOptionsPrefix(prefix)
     ksp.setOperators(A)
     ksp.setFromOptions()
+    dofs = A.getSize()[0]
     try:
-        ksp.setUp()
+        with interrupt.uninterruptible(  # a Ctrl-C stops after it (said at once)
+                f"the factorisation of the {dofs:,}-dof bottom-clamped stiffness",
+                factorisation_estimate_s(dofs)):
+            ksp.setUp()
     except PETSc.Error as exc:
         raise SceneError(f"factorisation of the bottom-clamped stiffness failed ({exc}): "
                          "check that E > 0 everywhere and nu < 0.5", "FEM") from None

@@ -26,17 +26,15 @@ and 68 instead of 135 iterations on the thesis path, docs/bench-hyperelastic.md)
 cuts the residual by :data:`REUSE_CONTRACTION`. Either way a solve that fails is redone as
 plain Newton (a new factorisation every iteration) from its start.
 
-:func:`walk` walks a load parameter (the probe depth, mm) through requested stops,
-halving a failed step down to a minimum and growing it again after easy ones; a remainder
-of at most a quarter step before a stop joins the step (breast 4.5 mm frame: 3.25 -> 4.5 mm
-in one step, 41 against 45 iterations).
+The load stepping (:func:`walk`, :class:`NewtonFailure`, the step reports) is in
+:mod:`fem.solvers.load_steps` and re-exported here. A Ctrl-C is honoured at the next
+callback (GMRES and SNES call Python every iteration); a factorisation, one C call, is
+announced to :mod:`phantoms.interrupt` so the interrupt says at once that it stops after it.
 """
 
 from __future__ import annotations
 
 import itertools
-import time
-from dataclasses import dataclass, field
 
 import dolfinx.fem
 import numpy as np
@@ -46,6 +44,14 @@ from petsc4py import PETSc
 from fem import compat
 from fem.evaluation.deformation import FemSolverError
 from fem.solvers import mumps_errors
+from fem.solvers.load_steps import (  # noqa: F401
+    NewtonFailure,
+    PathReport,
+    StepReport,
+    factorisation_estimate_s,
+    walk,
+)
+from phantoms import interrupt
 
 _prefix_counter = itertools.count()
 KRYLOV_RTOL = 1e-4
@@ -104,43 +110,6 @@ MAX_WORKSPACE_PERCENT = 1280
 tangent is symmetric indefinite in general (LDL^T with pivoting), and under MPI delayed
 pivots depend on the partition: about 1 run in 25 of the 2-rank test ran out at 80 %
 (INFOG(1) = -9), for every step size, as the CI run of stop 19 did."""
-
-
-class NewtonFailure(RuntimeError):
-    """One Newton solve did not converge (the caller cuts the step)."""
-
-
-@dataclass
-class StepReport:
-    """One accepted load step.
-
-    Attributes
-    ----------
-    depth_mm : float
-    iterations : int
-        Newton iterations of the step.
-    residual : float
-        Relative residual ``||R_free|| / ||R_constrained||`` at acceptance.
-    seconds : float
-    """
-
-    depth_mm: float
-    iterations: int
-    residual: float
-    seconds: float
-
-
-@dataclass
-class PathReport:
-    """All accepted steps of a load path and the failed attempts (cut steps)."""
-
-    steps: list = field(default_factory=list)
-    cuts: int = 0
-
-    @property
-    def newton_iterations(self) -> int:
-        """Total Newton iterations over the accepted steps."""
-        return int(sum(s.iterations for s in self.steps))
 
 
 class NewtonSolver:
@@ -209,6 +178,9 @@ class NewtonSolver:
         self.factor_solver = _factor_solver(factor_solver or FACTOR_SOLVER, self.comm)
         self._chosen_solver = self.factor_solver
         self._factor_failed = False  # the last solve failed in a CHOLMOD factorisation
+        self._factor_timer = interrupt.Timer()
+        space = u.function_space
+        self.dofs = int(space.dofmap.index_map.size_global * space.dofmap.index_map_bs)
         opts = {
             "snes_type": "newtonls",
             "snes_linesearch_type": LINE_SEARCH,
@@ -234,6 +206,9 @@ class NewtonSolver:
         snes.setFunction(self._residual, self.b)
         snes.setJacobian(self._tangent, self.A, self.P)
         snes.setConvergenceTest(self._converged)
+        # Python callbacks at every GMRES iteration: a Ctrl-C is honoured there (the
+        # factorisation inside PCSetUp cannot be cut: announced by _announce_factor)
+        snes.getKSP().setMonitor(self._ksp_monitor)
         snes.setFromOptions()
         snes.getKSP().setFromOptions()
         snes.getKSP().getPC().setFromOptions()
@@ -249,7 +224,17 @@ class NewtonSolver:
         x.copy(compat.petsc_vec(self.u))
         self.u.x.scatter_forward()
 
+    def _announce_factor(self) -> None:
+        """A Ctrl-C from now until the next callback stops after this factorisation."""
+        self._factor_timer.begin(f"the factorisation of the {self.dofs:,}-dof neo-Hookean "
+                                 f"tangent ({self.factor_solver})",
+                                 factorisation_estimate_s(self.dofs))
+
+    def _ksp_monitor(self, ksp, its, rnorm):
+        self._factor_timer.end()  # PCSetUp (the factorisation) precedes iteration 0
+
     def _residual(self, snes, x, b):
+        self._factor_timer.end()
         petsc = compat.petsc
         self._set_state(x)
         with b.localForm() as local:
@@ -276,6 +261,7 @@ class NewtonSolver:
         compat.petsc.assemble_matrix(A, self._J, bcs=self.bcs)
         A.assemble()
         self.factorisations += 1
+        self._announce_factor()
 
     def _krylov_tangent(self, snes, x, A, P):
         """Krylov mode: the current tangent in ``A``; ``P`` (factorised) only when stale.
@@ -316,6 +302,7 @@ class NewtonSolver:
                 self._p_filled = True
             self._p_valid = True
             self.factorisations += 1
+            self._announce_factor()
 
     def _goal(self) -> float:
         """Out-of-balance force (N, all free dofs) at which SNES stops.
@@ -508,7 +495,9 @@ class NewtonSolver:
         self._factor_failed = False
         try:
             self.snes.solve(None, self.x)
+            self._factor_timer.end()
         except PETSc.Error as exc:
+            self._factor_timer.end()
             # CHOLMOD raises on a tangent that is not positive definite (PETSc error 81)
             self._factor_failed = self.factor_solver == "cholmod"
             raise NewtonFailure(f"PETSc error {exc}") from None
@@ -560,61 +549,3 @@ def _factor_solver(name: str, comm) -> str:
     if name == "mumps" or comm.size > 1 or not compat.has_cholmod():
         return "mumps"
     return "cholmod"
-
-
-def walk(stops_mm, attempt, *, first_step_mm=0.5, min_step_mm=0.01, max_step_mm=1.0,
-         on_step=None, report=None, easy_iterations=4):
-    """Walk the load from 0 through every stop, cutting failed steps in half.
-
-    Parameters
-    ----------
-    stops_mm : sequence of float
-        Increasing depths (mm, > 0) at which a converged state is required.
-    attempt : callable
-        ``attempt(depth_mm) -> (iterations, residual)`` solves at that depth from the
-        last accepted state, raising :class:`NewtonFailure` (state unchanged) or
-        returning after acceptance.
-    first_step_mm, min_step_mm, max_step_mm : float
-        Step control (mm); a step grows by 1.5 after one that took at most
-        ``easy_iterations`` Newton iterations.
-    on_step : callable, optional
-        ``on_step(report: StepReport, is_stop: bool)`` after every accepted step.
-    report : PathReport, optional
-        Filled in place.
-
-    Returns
-    -------
-    PathReport
-
-    Raises
-    ------
-    NewtonFailure
-        With the depth reached when a step below ``min_step_mm`` still fails.
-    """
-    report = report if report is not None else PathReport()
-    depth, step = 0.0, float(first_step_mm)
-    for stop in stops_mm:
-        while depth < stop - 1e-12:
-            target = min(depth + step, stop)
-            if stop - target <= 0.25 * step + 1e-9:  # no sliver step before a stop
-                target = stop
-            start = time.perf_counter()
-            try:
-                its, res = attempt(target)
-            except NewtonFailure as exc:
-                report.cuts += 1
-                step = 0.5 * (target - depth)
-                if step < min_step_mm:
-                    raise NewtonFailure(
-                        f"Newton failed from {depth:.4g} mm to {target:.4g} mm ({exc}) with a "
-                        f"step below {min_step_mm:g} mm; the model reached {depth:.4g} mm"
-                    ) from None
-                continue
-            rep = StepReport(target, its, res, time.perf_counter() - start)
-            report.steps.append(rep)
-            if on_step is not None:
-                on_step(rep, abs(target - stop) < 1e-12)
-            step = (target - depth) * (1.5 if its <= easy_iterations else 1.0)
-            step = min(step, max_step_mm)
-            depth = target
-    return report
