@@ -104,6 +104,37 @@ def in_process(repeats: int) -> list[str]:
     return rows
 
 
+def in_process_vs_scus(repeats: int, harness: str, rounds: int = 5) -> list[str]:
+    """sonofem's extraction (numba, 1 thread; NumPy) and SCUS's, in process, alternately.
+
+    ``harness``: a program linked with SCUS's objects that reads a scene and prints
+    ``count cpu_ms_median wall_ms_median cpu_ms_min`` of ``repeats`` calls of SCUS's
+    ``AcquisitionZone::acquirePoints`` (docs/bench-scatterers.md, "Building SCUS").
+    Each round times SCUS then sonofem; the ratio is the median of the rounds' ratios.
+    """
+    rows = ["| case | scatterers (sonofem / SCUS) | backend | sonofem CPU ms | SCUS CPU ms | "
+            "CPU / SCUS (median of rounds) |", "|---|---|---|---:|---:|---:|"]
+    os.environ["SONOFEM_THREADS"] = "1"
+    for name, samples in (("27/cell", 27), ("125/cell", 125)):
+        scene_path = SCENES / f"scus_speed_{samples}.json"
+        grid, zone, weight = scene_case(samples)
+        for backend in ("numba", "numpy"):
+            ours, theirs = [], []
+            for _ in range(rounds):
+                out = subprocess.run([harness, str(scene_path), str(repeats)], check=True,
+                                     capture_output=True, text=True,
+                                     env=dict(os.environ, OMP_NUM_THREADS="1")).stdout.split()
+                count, scus_cpu = int(out[0]), float(out[1])
+                s, cpu, _ = timed(lambda b=backend, g=grid, z=zone, w=weight: sc.extract(
+                    g, z, w, backend=b), repeats)
+                ours.append(cpu * 1e3)
+                theirs.append(scus_cpu)
+            ratio = np.median(np.array(ours) / np.array(theirs))
+            rows.append(f"| {name} | {len(s):,} / {count:,} | {backend}, 1 thread | "
+                        f"{np.median(ours):.1f} | {np.median(theirs):.1f} | {ratio:.2f} |")
+    return rows
+
+
 _FIRST_CALL = """
 import time, os
 t0 = time.perf_counter()
@@ -326,6 +357,8 @@ def main() -> None:
     parser.add_argument("--deform", action="store_true", help="deformation update rows")
     parser.add_argument("--scus", metavar="PATH", help="a SCUS binary (built -O3, outside this "
                         "tree: docs/bench-scatterers.md): run side by side, end to end")
+    parser.add_argument("--scus-extract", metavar="PATH", help="a program timing SCUS's "
+                        "extraction in process (docs/bench-scatterers.md): run alternately")
     parser.add_argument("--only-e2e", action="store_true", help="the end-to-end table only")
     args = parser.parse_args()
     from importlib.metadata import version
@@ -334,9 +367,13 @@ def main() -> None:
           f"numba {version('numba')}, Python {platform.python_version()}")
     when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     print(f"# {when}, load average {os.getloadavg()[0]:.1f} at start (shared machine)\n")
-    if args.only_e2e:
+    if args.scus_extract:
+        print("## in process vs SCUS's extraction, alternately (target: <= 0.7 x SCUS)\n")
+        print("\n".join(in_process_vs_scus(args.repeats, args.scus_extract)) + "\n")
+    if args.only_e2e and args.e2e_repeats > 0:
         print("## end to end: sonofem scatterers vs SCUS, whole process (target: <= SCUS)\n")
         print("\n".join(end_to_end(args.e2e_repeats, args.scus)) + "\n")
+    if args.only_e2e:
         return
     print("## in process, Cube weighting (target: CPU <= 0.7 x SCUS)\n")
     print("\n".join(in_process(args.repeats)) + "\n")
