@@ -9,6 +9,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import time
 from pathlib import Path
 
 from phantoms import SceneError
@@ -49,7 +50,6 @@ def run(args) -> int:
     """Serve the live view until Ctrl-C; 2 for bad input, 130 for Ctrl-C in the precompute."""
     from phantoms import load_scene
     from sonofem import realtime
-    from sonofem.cli import Progress
     from sonofem.live import server
     from sonofem.live.simulator import make_plan, precompute_estimate, scene_with_preset
 
@@ -58,7 +58,7 @@ def run(args) -> int:
     script = server.load_script(args.script) if args.script else None
     if not 0 <= args.port <= 65535:
         raise SceneError(f"--port {args.port} is not a port number (0-65535)", "--port")
-    progress = Progress(args.quiet)
+    progress = _progress(args.quiet)
     logging.basicConfig(format="[sonofem live] %(message)s", level=logging.WARNING)
     if scene.fem.model != "linear":
         progress(f"FEM.Model {scene.fem.model}: the live view serves what the real-time "
@@ -103,6 +103,18 @@ def run(args) -> int:
         frames = state.frames if state is not None else 0
         print(f"sonofem live: stopped ({frames} frames)", file=sys.stderr, flush=True)
     return 0
+
+
+def _progress(quiet: bool):
+    """Stage lines on stderr with the elapsed time (as the other sub-commands print them)."""
+    t0 = time.perf_counter()
+
+    def say(message: str) -> None:
+        if not quiet:
+            print(f"[sonofem {time.perf_counter() - t0:6.1f} s] {message}", file=sys.stderr,
+                  flush=True)
+
+    return say
 
 
 def precompute_in_process(scene, plan, child: dict) -> list[str]:
