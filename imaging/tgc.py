@@ -10,12 +10,17 @@ to the I/Q image and the RF, envelope and B-mode all carry it. Forms
 * a number: a slope in dB/cm of depth, ``gain_db = slope * z / 10``.
 * ``[[z_1, g_1], [z_2, g_2], ...]``: gain in dB at depths in mm, linear in between,
   constant beyond the ends (a scanner's TGC sliders).
-* ``"auto"``: per-depth normalisation of the mean envelope, as scanners' auto-gain:
-  the lateral mean of the envelope at each depth, smoothed along depth (Gaussian,
-  sigma :data:`AUTO_SMOOTHING_MM`, on its logarithm), is raised to its maximum over
-  depth; the gain is capped at :data:`AUTO_MAX_GAIN_DB`. It flattens the beam's depth
-  profile (near field, focus) and the attenuation; it also flattens any structure
-  spanning the whole width over more than about a millimetre, as auto-gain does.
+* ``"auto"``: per-depth normalisation of the envelope, as scanners' auto-gain: the
+  lateral *median* of the envelope at each depth (the typical tissue's level),
+  smoothed along depth (Gaussian, sigma :data:`AUTO_SMOOTHING_MM`, on its logarithm),
+  is raised to its maximum over depth; the gain is capped at :data:`AUTO_MAX_GAIN_DB`.
+  It flattens the beam's depth profile (near field, focus) and the attenuation. The
+  median, not the mean: on speckle both are a fixed fraction of the local brightness
+  (Rayleigh: median = 0.83 mean), but a bright inclusion over a third of the width
+  raises the row mean and the mean-based gain darkened the tissue beside it by
+  11.8 dB (thesis inclusion scene, L11-5v, 8.5-11.5 mm against 4-6 mm); the median
+  3.9 dB. Any structure spanning most of the width over more than about a millimetre
+  is flattened, as auto-gain does.
 """
 
 from __future__ import annotations
@@ -77,12 +82,12 @@ def gain_db(baseband, depth_mm, settings: ImagingSettings, *, attenuation_modell
             return None
         return -20.0 * np.log10(attenuation_gain(z, settings))
     if isinstance(tgc, str):  # "auto"
-        mean = np.abs(baseband).mean(axis=1)
-        if not mean.any():
+        typical = np.median(np.abs(baseband), axis=1)
+        if not typical.any():
             return None
-        floor = mean.max() * 10.0 ** (-AUTO_MAX_GAIN_DB / 20.0)
+        floor = typical.max() * 10.0 ** (-AUTO_MAX_GAIN_DB / 20.0)
         step = float(z[1] - z[0]) if z.size > 1 else 1.0
-        level = ndimage.gaussian_filter1d(20.0 * np.log10(np.maximum(mean, floor)),
+        level = ndimage.gaussian_filter1d(20.0 * np.log10(np.maximum(typical, floor)),
                                           AUTO_SMOOTHING_MM / step, mode="nearest")
         return np.minimum(level.max() - level, AUTO_MAX_GAIN_DB)
     if isinstance(tgc, tuple | list):

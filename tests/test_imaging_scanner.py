@@ -35,10 +35,11 @@ def scene_with(imaging_section):
 
 @pytest.fixture(scope="module")
 def speckle():
-    """Homogeneous speckle in a 12 x 26 mm zone, L11-5v: 200k scatterers (about 10 per
-    resolution cell), elevation +-2.5 mm (the 5 mm element height)."""
+    """Homogeneous speckle in a 12 x 26 mm zone, L11-5v: 500k scatterers (about 16 per
+    resolution cell at the focus: fully developed), elevation +-2.5 mm (the 5 mm element
+    height)."""
     rng = np.random.default_rng(1)
-    n = 200_000
+    n = 500_000
     positions = np.column_stack([rng.uniform(-WIDTH_MM / 2 - 1, WIDTH_MM / 2 + 1, n),
                                  rng.uniform(-2.5, 2.5, n), rng.uniform(0.0, DEPTH_MM + 0.5, n)])
     return positions, rng.standard_normal(n)
@@ -56,8 +57,9 @@ def band_profile_db(image, lo=1, hi=25):
 
 def test_auto_tgc_flat_within_1_db(speckle):
     # without TGC the L11-5v depth profile spans > 20 dB over 1-25 mm (dark near field,
-    # bright focus at 15 mm); auto-TGC (per-depth normalisation of the mean envelope)
-    # flattens it to within 1 dB (the issue's target), 1 mm bins
+    # bright focus at 15 mm); auto-TGC (per-depth normalisation of the envelope's lateral
+    # median) flattens it to within 1 dB (the issue's target), 1 mm bins (seeds 1-3
+    # measured 0.71-0.95 dB: the bins' own speckle noise, about 0.2 dB each)
     positions, amplitudes = speckle
     base = settings_for_probe("L11-5v", transmit_focus_mm=15.0)
     plain = imaging.simulate_bmode(positions, amplitudes, width_mm=WIDTH_MM, depth_mm=DEPTH_MM,
@@ -69,6 +71,27 @@ def test_auto_tgc_flat_within_1_db(speckle):
     assert plain.tgc_gain_db is None
     assert auto.tgc_gain_db.shape == auto.rf_depth_mm.shape
     assert auto.tgc_gain_db.min() >= 0.0  # raised to the brightest depth
+
+
+def test_auto_tgc_keeps_the_tissue_beside_an_inclusion(speckle):
+    # a 10 dB brighter inclusion over a third of the width (|x| < 2 mm, 8-12 mm deep):
+    # the gain follows the typical (median) tissue level, so the tissue beside the
+    # inclusion stays within 3 dB of the tissue above it; the lateral mean would pull it
+    # down by about the inclusion's share of the row mean (measured 11.8 dB on the thesis
+    # inclusion scene with the mean, 3.9 dB with the median)
+    positions, amplitudes = speckle
+    inside = (np.abs(positions[:, 0]) < 2.0) & (positions[:, 2] > 8.0) & (positions[:, 2] < 12.0)
+    image = imaging.simulate_bmode(
+        positions, np.where(inside, 10 ** 0.5, 1.0) * amplitudes, width_mm=WIDTH_MM,
+        depth_mm=DEPTH_MM, settings=settings_for_probe("L11-5v", transmit_focus_mm=15.0,
+                                                       tgc="auto"))
+    z, x = image.rf_depth_mm, image.rf_lateral_mm
+    side = np.abs(x) > 3.0
+
+    def level_db(lo, hi):
+        return 20 * np.log10(image.envelope[(z > lo) & (z < hi)][:, side].mean())
+
+    assert abs(level_db(8.5, 11.5) - level_db(4.0, 6.0)) < 3.0
 
 
 @pytest.mark.parametrize("form", [2.5, ((0.0, 20.0), (10.0, 0.0), (20.0, 6.0))])
