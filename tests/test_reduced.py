@@ -96,8 +96,11 @@ def test_off_grid_frames_match_the_full_default_frame(response, seed):
         assert r["force_rel"] <= GOAL_FORCE, (s, d, r)
         assert r["differing_fraction"] <= 0.01, (s, d, r)
         assert r["common"] > 400
-        # the recorded bound was validated at the midpoints between training nodes
+        # the recorded bound (validated at the midpoints between training nodes, over the
+        # lattice box) holds at these poses too: the indicator is checked against full solves
         assert frame.deformation.error_bound_mm == response.error_bound_mm
+        assert r["max_position_mm"] <= response.error_bound_mm, (s, d, r)
+        assert r["force_rel"] <= max(response.force_error_rel, 1e-3), (s, d, r)
     assert 0 < response.error_bound_mm <= GOAL_MM
     assert 0 < response.force_error_rel <= GOAL_FORCE
 
