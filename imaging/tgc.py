@@ -18,9 +18,9 @@ to the I/Q image and the RF, envelope and B-mode all carry it. Forms
   median, not the mean: on speckle both are a fixed fraction of the local brightness
   (Rayleigh: median = 0.83 mean), but a bright inclusion over a third of the width
   raises the row mean and the mean-based gain darkened the tissue beside it by
-  11.8 dB (thesis inclusion scene, L11-5v, 8.5-11.5 mm against 4-6 mm); the median
-  3.9 dB. Any structure spanning most of the width over more than about a millimetre
-  is flattened, as auto-gain does.
+  11.8 dB (the echogenic 4 mm cube of examples/thesis_homogeneous.json, L11-5v,
+  8.5-11.5 mm against 4-6 mm); the median 3.9 dB. Any structure spanning most of the
+  width over more than about a millimetre is flattened, as auto-gain does.
 """
 
 from __future__ import annotations

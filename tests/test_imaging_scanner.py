@@ -77,8 +77,8 @@ def test_auto_tgc_keeps_the_tissue_beside_an_inclusion(speckle):
     # a 10 dB brighter inclusion over a third of the width (|x| < 2 mm, 8-12 mm deep):
     # the gain follows the typical (median) tissue level, so the tissue beside the
     # inclusion stays within 3 dB of the tissue above it; the lateral mean would pull it
-    # down by about the inclusion's share of the row mean (measured 11.8 dB on the thesis
-    # inclusion scene with the mean, 3.9 dB with the median)
+    # down by about the inclusion's share of the row mean (here 4.8 dB; beside the
+    # echogenic cube of examples/thesis_homogeneous.json 11.8 dB, the median 3.9 dB)
     positions, amplitudes = speckle
     inside = (np.abs(positions[:, 0]) < 2.0) & (positions[:, 2] > 8.0) & (positions[:, 2] < 12.0)
     image = imaging.simulate_bmode(
