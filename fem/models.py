@@ -32,6 +32,7 @@ from fem.mesh.probe_face import contact_margin_mm, edge_radius_mm
 from fem.mesh.volume import Volume
 from fem.plan import linear_only as plan_linear_only
 from fem.plan import nonlinear_element, requested_model
+from fem.solvers.limits import check_direct_size
 from phantoms.scene import AUTO_MAX_COMPRESSION as SCENE_AUTO_MAX_COMPRESSION
 from phantoms.scene import Scene
 
@@ -64,9 +65,15 @@ def build_hyperelastic(scene: Scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD
         sizes, margin = presets.resolve(coarse).sizes, 0.0
     cls = hyperelastic_class(scene.phantom, settings.element)  # refused before the mesh
     axes = contact_axes(scene.grid, scene.phantom, probe, sizes, symmetry, margin)
+    element = "TH" if cls is MixedHyperelasticFEM else (settings.element or "P2")
+    check_direct_size(axes, element, f"the neo-Hookean mesh of FEM.Preset {settings.preset!r}"
+                      + (f" with a {radius:g} mm rounded face (a contact band of "
+                         f"{sizes.h_min_mm:g} mm elements)" if margin > 0 else ""),
+                      'use FEM.Preset "balanced" (22 um from the banded reference with a '
+                      'rounded face, docs/bench-hyperelastic.md), FEM.EdgeRadius 0, a larger '
+                      'FEM.Resolution, or FEM.Model "linear"')  # before the mesh
     volume = Volume(scene.grid, scene.phantom, probe, sizes, symmetry=symmetry,
                     axes_mm=axes, comm=comm)
-    element = "TH" if cls is MixedHyperelasticFEM else (settings.element or "P2")
     return cls(volume, element=element, contact=r.contact, edge_radius_mm=radius)
 
 

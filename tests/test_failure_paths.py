@@ -413,3 +413,25 @@ def test_sigint_at_a_stage_leaves_nothing(tmp_path, capsys, monkeypatch, stage):
     assert code == cli.EXIT_INTERRUPTED and len(_interrupted_lines(err)) == 1
     assert "Traceback" not in err and not out.exists()
     assert _left_over(tmp_path) == ["scene.json"]
+
+
+def test_accurate_neo_hookean_with_a_rounded_face_refused_before_the_mesh(tmp_path, capsys,
+                                                                         monkeypatch):
+    """Finding 4: the thesis homogeneous scene under FEM.Preset accurate, neo-Hookean, the
+    default 5 mm rounded face, meshes a contact band of 0.0625 mm elements: 1,940,715 P2
+    dofs (fem.solvers.limits.tensor_mesh_dofs of the band axes, 51 x 18 x 92 nodes:
+    3 * 101 * 35 * 183). Its factorisation failed after minutes (CHOLMOD error -3, then
+    SNES reason -6); now it is refused in one line naming the figures, before any mesh."""
+    from fem.mesh import volume
+
+    def no_mesh(*args, **kwargs):
+        raise AssertionError("a mesh was built")
+
+    monkeypatch.setattr(volume.Volume, "__init__", no_mesh)
+    out = tmp_path / "out"
+    code = cli.main(["run", str(EXAMPLES / "thesis_homogeneous.json"), "-o", str(out),
+                     "--preset", "accurate", "--model", "neo-hookean", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
+    assert "1,940,715 P2 dofs, more than the 1,000,000" in err and "rounded face" in err
+    assert not out.exists()
