@@ -84,6 +84,7 @@ def setup(app):
 
 html_theme = "sphinx_rtd_theme"
 html_title = "sonofem"
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["sonofem.css"]
 html_show_sourcelink = False
 html_theme_options = {"navigation_depth": 3, "collapse_navigation": False}

@@ -133,31 +133,38 @@ def execute_notebook(name: str, out: Path, monkeypatch):
         else TIMEOUT_S,
         resources={"metadata": {"path": str(ROOT)}})
     client.execute()
-    save_executed(name, notebook, len(notebook.cells) - (1 if code else 0))
+    save_executed(name, notebook, len(notebook.cells) - (1 if code else 0), out)
     return notebook
 
 
-def save_executed(name: str, notebook, cells: int) -> None:
-    """Keep the executed notebook (its own cells) for the documentation site.
+def save_executed(name: str, notebook, cells: int, figures: Path) -> None:
+    """Keep the executed notebook (its own cells) and the PNGs it wrote, for the docs site.
 
-    ``make docs`` renders ``build/notebooks/NAME.ipynb`` with its outputs when it carries
-    the hash of the current ``notebooks/NAME.py`` (docs/_ext/sonofem_docs.py), so the
-    site shows these figures without running the notebooks a second time.
+    ``make docs`` renders ``build/notebooks/NAME.ipynb`` with its outputs, and the
+    figures in ``build/notebooks/NAME/``, when it carries the hash of the current
+    ``notebooks/NAME.py`` (docs/_ext/sonofem_docs.py): the site shows them without
+    running the notebooks a second time.
     """
     import copy
     import hashlib
+    import shutil
 
     import nbformat
 
     out = Path(os.environ.get("SONOFEM_EXECUTED_NOTEBOOKS", ROOT / "build" / "notebooks"))
+    stem = Path(name).stem
     keep = copy.deepcopy(notebook)
     keep.cells = keep.cells[:cells]
     keep.metadata["sonofem"] = {
         "source_sha256": hashlib.sha256((NOTEBOOKS / name).read_bytes()).hexdigest()}
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{Path(name).stem}.ipynb.tmp"
+    shutil.rmtree(out / stem, ignore_errors=True)
+    (out / stem).mkdir()
+    for png in sorted(figures.glob("*.png")):
+        shutil.copy2(png, out / stem / png.name)
+    tmp = out / f".{stem}.ipynb.tmp"
     nbformat.write(keep, tmp)
-    tmp.replace(out / f"{Path(name).stem}.ipynb")
+    tmp.replace(out / f"{stem}.ipynb")
 
 
 def _texts(notebook) -> list[str]:

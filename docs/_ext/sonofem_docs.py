@@ -104,6 +104,18 @@ def _outputs(cell, name: str, index: int, files: Path) -> list[str]:
     return out
 
 
+def _saved_figure(name: str, png: str, files: Path, placed: set,
+                  caption: str = "written by the cell above") -> list[str]:
+    """A PNG the notebook saved (kept by the suite in ``build/notebooks/NAME/``), shown once."""
+    source = EXECUTED / name / png
+    if png in placed or not source.is_file():
+        return []
+    placed.add(png)
+    files.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(source, files / png)
+    return [f"![{png}]({files.name}/{png})", "", f"*`{png}`, {caption}.*", ""]
+
+
 def render_notebook(py: Path, tutorials: Path) -> tuple[str, str]:
     """One notebook as a MyST page; returns (title, how it was rendered)."""
     import jupytext
@@ -122,6 +134,7 @@ def render_notebook(py: Path, tutorials: Path) -> tuple[str, str]:
     files = tutorials / f"{name}_files"
     shutil.rmtree(files, ignore_errors=True)
     lines: list[str] = []
+    placed: set[str] = set()
     title = name
     note = (f"Source: `notebooks/{py.name}` (a jupytext script: `python notebooks/{py.name}`, "
             "or `make notebooks` to open it in JupyterLab). ")
@@ -147,6 +160,15 @@ def render_notebook(py: Path, tutorials: Path) -> tuple[str, str]:
         elif cell.cell_type == "code" and src:
             lines += _fence(src, "python", limit=10_000)
             lines += _outputs(cell, name, i, files)
+            if status == "executed":  # the PNGs this cell saved (figures closed, not shown)
+                for png in re.findall(r"[\"']([\w.+-]+\.png)[\"']", src):
+                    lines += _saved_figure(name, png, files, placed)
+    rest = sorted(p.name for p in (EXECUTED / name).glob("*.png")) if status == "executed" else []
+    rest = [p for p in rest if p not in placed]
+    if rest:
+        lines += ["## Figures written by the notebook", ""]
+        for png in rest:
+            lines += _saved_figure(name, png, files, placed, "written by the notebook")
     if not lines or not lines[0].startswith("# "):
         lines = [f"# {title}", "", "```{note}", note, "```", "", *lines]
     text = "\n".join(lines) + "\n"
@@ -282,14 +304,15 @@ def write_toc() -> None:
             "Until then the [real-time view](realtime.md) (`sweep --path`, notebook 04's "
             "sliders) is the way to move a probe interactively.", ""]))
     guide = [("../live" if live else "live") if g == "LIVE" else g for g in GUIDE]
-    bench = [p for p in top if p == "benchmarks"] + [p for p in top if p.startswith("bench-")]
+    bench = ([p for p in top if p in ("benchmarks", "measured")]
+             + [p for p in top if p.startswith("bench-")])
     arch = ["layout"] + [p for p in top if p.startswith("architecture")]
     used = set(bench) | set(arch) | OWN_TOP | ({"live"} if live else set())
     more = [p for p in top if p not in used]
     index = (_toctree("Start", ["getting-started"])
              + _toctree("User guide", ["guide/index"], 2)
              + _toctree("Tutorials", ["tutorials/index"], 2)
-             + _toctree("Reference", ["api/index", "guide/scene", "guide/cli"], 2)
+             + _toctree("Reference", ["api/index"], 2)
              + _toctree("Benchmarks", bench)
              + _toctree("Architecture", arch)
              + (_toctree("More", more) if more else [])
