@@ -34,7 +34,7 @@ def face_travel_mm(scene: Scene, deformation=None) -> np.ndarray | None:
     edge radius for ``FEM.Patch "contact"`` and 0 for the prescribed face's plane). For a
     level face ``t0 = 0`` and the displacement at ``Position`` is the face's travel: the
     thesis's rule (:func:`scatterers.probe_offset`) applies and this returns None, except
-    for a contact solution (``contact_model``, :class:`fem.linear.contact.ContactDeformation`):
+    for a contact solution (``contact_model``, a ``ContactDeformation``, fem/evaluation/):
     its displacement evaluated at ``Position`` is the face's travel only to the mesh's
     interpolation (7 um off at 0.3 mm on a Resolution 2 test block, 0.7 um at Resolution 1),
     so it gets ``d`` along world -y exactly.
@@ -53,9 +53,8 @@ def face_travel_mm(scene: Scene, deformation=None) -> np.ndarray | None:
         World mm; None for a level (or only turned) face that is not a contact solution.
     """
     from fem import presets
-    from fem.linear.contact import touch_offset_mm
     from fem.mesh.probe import Probe
-    from fem.mesh.probe_face import edge_radius_mm
+    from fem.mesh.probe_face import edge_radius_mm, touch_offset_mm
     from phantoms.pose import MAX_TILT_DEG
 
     footprint = presets.resolve(scene.fem).footprint_mm  # as fem.linear.contact.build

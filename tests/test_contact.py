@@ -7,6 +7,7 @@ from mpi4py import MPI
 import fem
 from fem.linear import contact
 from fem.linear.model import FEM
+from fem.mesh import probe_face
 
 from .test_probe_poses import BASE, _zone_points, block_scene
 
@@ -188,12 +189,12 @@ def test_touch_offset_of_a_rocked_rounded_face():
     # the lowest point of the face (a corner of Q less R) reaches the surface when the
     # centre is R - (R + a sin 10) / cos 10 along n (for a level face: 0)
     frame = np.column_stack([[0, 0, 1.0], [1.0, 0, 0], [0, -1.0, 0]])
-    assert contact.touch_offset_mm(frame, 3.0, 1.0, 1.0) == pytest.approx(0.0, abs=1e-15)
+    assert probe_face.touch_offset_mm(frame, 3.0, 1.0, 1.0) == pytest.approx(0.0, abs=1e-15)
     t = np.radians(10)
     rocked = np.column_stack([[0, np.sin(t), np.cos(t)], [1.0, 0, 0],
                               [0, -np.cos(t), np.sin(t)]])
     expected = 1.0 - (1.0 + 3.0 * np.sin(t)) / np.cos(t)
-    assert contact.touch_offset_mm(rocked, 3.0, 1.0, 1.0) == pytest.approx(expected, rel=1e-12)
+    assert probe_face.touch_offset_mm(rocked, 3.0, 1.0, 1.0) == pytest.approx(expected, rel=1e-12)
 
 
 def test_frame_attributes_of_a_contact_frame(level):

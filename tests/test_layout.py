@@ -252,7 +252,7 @@ def test_no_private_name_imported_from_another_module():
 
 
 MAX_LINES = 600
-LONG_MODULES_LEFT = {"fem/linear/contact.py", "fem/realtime/response.py",
+LONG_MODULES_LEFT = {"fem/realtime/response.py",
                      "imaging/beam.py"}
 """Library modules over :data:`MAX_LINES` today (issue 24's remainder); none may be added."""
 

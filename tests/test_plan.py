@@ -121,3 +121,31 @@ def test_fem_solve_refuses_from_the_plan_without_meshing(monkeypatch):
     with pytest.raises(ph.SceneError) as err:
         fem.solve(ph.parse_scene(small(1.0, Element="P1")), model="neo-hookean")
     assert err.value.field == "FEM.Element"
+
+
+def test_every_model_returns_the_one_result_protocol():
+    # fem.solve of the small scene at 0.3 mm by each route: the same attributes, finite,
+    # the force positive, J_min in (0, 1] (compressed under the probe), the displacement
+    # under the probe downward; (the values themselves are each model's tests')
+    import fem
+    from fem.evaluation.deformation import DeformationResult
+    from tests.test_auto_model import COMM, POINTS
+
+    scenes = {
+        "linear": small(0.3, Model="linear"),
+        "contact": small(0.3, Model="linear", Patch="contact", EdgeRadius=1.0, Resolution=2.0),
+        "neo-hookean": small(0.3, Model="neo-hookean"),
+    }
+    for route, data in scenes.items():
+        scene = ph.parse_scene(data)
+        assert make_plan(scene).route == route
+        d = fem.solve(scene, comm=COMM)
+        assert isinstance(d, DeformationResult), route
+        assert d.fem_model == ("neo-hookean" if route == "neo-hookean" else "linear")
+        assert d.depth_mm == pytest.approx(0.3) and d.reaction_force_n > 0, route
+        assert 0.0 < d.min_jacobian <= 1.0, route
+        u = d.displacement_at(POINTS)
+        assert u.shape == (3, 3) and np.all(np.isfinite(u)) and u[0, 1] < 0, route
+        assert d.max_abs_displacement_mm.shape == (3,)
+        [same] = fem.solve(scene, depths=[0.3], comm=COMM)  # a sequence gives a list
+        assert same.reaction_force_n == pytest.approx(d.reaction_force_n, rel=1e-9), route

@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -132,11 +133,16 @@ class Deformation:
     ----------
     depth_mm : float
         Indentation of the probe along its depth direction (world -y), mm.
+    min_jacobian : float
+        ``J_min``: min ``det(I + grad u)`` outside the rim layer.
+    fem_model : str
+        ``"linear"`` (``"neo-hookean"`` for :class:`fem.hyperelastic.model.NonlinearDeformation`).
     """
 
     unit: UnitSolution = field(repr=False)
     depth_mm: float
     min_jacobian: float = field(init=False)
+    fem_model = "linear"  # a class attribute: the subclasses' field of the same name
 
     def __post_init__(self):
         coefficients = self.unit.jacobian_coefficients()
@@ -212,3 +218,82 @@ class Deformation:
         if self.unit.writer is None:
             raise RuntimeError("this Deformation has no mesh to write")
         self.unit.writer(path, self.depth_mm)
+
+
+@dataclass(frozen=True, eq=False)
+class ContactDeformation(Deformation):
+    """A :class:`fem.Deformation` of the contact model at one depth (it does not scale).
+
+    Attributes
+    ----------
+    contact_model : str
+        ``"contact"`` (unilateral, frictionless) or ``"prescribed"`` (the face's plane
+        imposed on the footprint, both ways).
+    contact_width_mm : float
+        Lateral extent of the touching patch (top nodes with pressure > 0), mm.
+    contact_area_mm2 : float
+        Area of the touching part of the top surface (reference configuration), mm^2.
+    max_penetration_mm : float
+        Largest distance of a top-surface node inside the probe face, mm (0: none).
+    pressure_force_n : float
+        Integral of the contact pressure along the face axis (the nodal forces), N.
+    support_force_n : float
+        Reaction of the supports (bottom) along the face axis, N (equals the former
+        at equilibrium).
+    rounds : int
+        Active-set rounds (over all gap updates).
+    solves : int
+        Back substitutions (a few per round: the nodal springs' multiplier updates).
+    factorisations : int
+        Numeric MUMPS factorisations of this depth's solve (one per round; for
+        ``gap="exact"`` also one per update of the face's normals).
+    gap : str
+        ``linearised`` or ``exact`` (:class:`ContactFEM`).
+    pressure_samples : (M, 4) ndarray
+        Top nodes in contact: reference x, y, z (mm) and nodal pressure (N/mm^2).
+    """
+
+    fem_model: str = "linear"
+    contact_model: str = "contact"
+    contact_width_mm: float = 0.0
+    contact_area_mm2: float = 0.0
+    max_penetration_mm: float = 0.0
+    pressure_force_n: float = 0.0
+    support_force_n: float = 0.0
+    rounds: int = 0
+    solves: int = 0
+    factorisations: int = 0
+    load_steps: int = 1
+    gap: str = "exact"
+    pressure_samples: np.ndarray | None = None
+
+    def scaled(self, factor: float) -> Deformation:
+        """Only ``factor == 1``: a contact solution does not scale with depth."""
+        if float(factor) == 1.0:
+            return self
+        raise ValueError("a contact deformation does not scale with the depth: solve each "
+                         "depth (fem.linear.contact.ContactFEM.solve)")
+
+
+@runtime_checkable
+class DeformationResult(Protocol):
+    """What every result of :func:`fem.solve` offers, whichever model solved it.
+
+    Implemented by :class:`Deformation` (linear), :class:`ContactDeformation` and
+    :class:`fem.hyperelastic.model.NonlinearDeformation`; the frame writers
+    (:mod:`sonofem.frame_io`) read nothing else.
+    """
+
+    depth_mm: float
+    min_jacobian: float
+    fem_model: str
+
+    @property
+    def reaction_force_n(self) -> float: ...  # noqa: D102
+
+    @property
+    def max_abs_displacement_mm(self) -> np.ndarray: ...  # noqa: D102
+
+    def displacement_at(self, points_mm) -> np.ndarray: ...  # noqa: D102
+
+    def scaled(self, factor: float) -> Deformation: ...  # noqa: D102

@@ -42,7 +42,7 @@ touch; for a level face it is the linear model's frictionless prescribed footpri
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import dolfinx.fem
 import dolfinx.mesh
@@ -51,12 +51,18 @@ import ufl
 from mpi4py import MPI
 
 from fem import compat
-from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
+from fem.evaluation.deformation import (
+    RIM_LAYER_MM,
+    ContactDeformation,
+    FemSolverError,
+    UnitSolution,
+)
 from fem.evaluation.lattice import sample_centroids_mm
 from fem.linear.contact_pdas import MAX_ROUNDS as MAX_ACTIVE_SET_ROUNDS
 from fem.linear.contact_pdas import SPRING_FACTOR, ActiveSetSolver, stiffness_matrix
 from fem.linear.fixed_point import AndersonMixer
 from fem.linear.model import FEM, check_depth, displacement_form, lame_parameters, strain
+from fem.mesh.probe_face import penetration_mm, touch_offset_mm
 from fem.mesh.volume import Volume
 from phantoms.errors import SceneError
 
@@ -109,98 +115,6 @@ def nodal_rule(degree: int) -> dict:
     weights = np.full(len(points), 0.5 / len(points))  # the reference triangle's area 1/2
     return {"quadrature_rule": "custom", "quadrature_degree": 1,
             "quadrature_points": points, "quadrature_weights": weights}
-
-
-def touch_offset_mm(frame, half_width_mm, half_elevation_mm, radius_mm) -> float:
-    """``t0``: the face centre's travel along ``n`` from Position at first touch, mm (<= 0).
-
-    The probe's lowest point is a corner of ``Q`` minus ``R`` in y; it reaches the top
-    face (Position's y) when ``(t - R) n_y - a |l_y| - b |e_y| - R = 0``.
-
-    Parameters
-    ----------
-    frame : (3, 3) array_like
-        Columns: lateral ``l``, elevation ``e`` and depth ``n`` unit vectors (world).
-    half_width_mm, half_elevation_mm : float
-        Half sizes ``a``, ``b`` of the flat face, mm.
-    radius_mm : float
-        Edge radius ``R``, mm.
-    """
-    f = np.asarray(frame, float)
-    lat, elev, n = f[:, 0], f[:, 1], f[:, 2]
-    reach = radius_mm + half_width_mm * abs(lat[1]) + half_elevation_mm * abs(elev[1])
-    return float(radius_mm + reach / n[1])
-
-
-def penetration_mm(points_mm, frame, centre_mm, half_sizes_mm, radius_mm) -> np.ndarray:
-    """(N,) ``g = R - dist(x, Q)`` of (N, 3) points against the face (> 0: inside), mm.
-
-    ``Q`` is the rectangle of half sizes ``half_sizes_mm`` = (a, b) spanned by the
-    frame's lateral and elevation vectors about ``centre_mm - R n``.
-    """
-    f = np.asarray(frame, float)
-    lat, elev, n = f[:, 0], f[:, 1], f[:, 2]
-    q0 = np.asarray(centre_mm, float) - radius_mm * n
-    r = np.asarray(points_mm, float).reshape(-1, 3) - q0
-    sl = np.clip(r @ lat, -half_sizes_mm[0], half_sizes_mm[0])
-    se = np.clip(r @ elev, -half_sizes_mm[1], half_sizes_mm[1])
-    d = r - sl[:, None] * lat - se[:, None] * elev
-    return radius_mm - np.linalg.norm(d, axis=1)
-
-
-@dataclass(frozen=True, eq=False)
-class ContactDeformation(Deformation):
-    """A :class:`fem.Deformation` of the contact model at one depth (it does not scale).
-
-    Attributes
-    ----------
-    contact_model : str
-        ``"contact"`` (unilateral, frictionless) or ``"prescribed"`` (the face's plane
-        imposed on the footprint, both ways).
-    contact_width_mm : float
-        Lateral extent of the touching patch (top nodes with pressure > 0), mm.
-    contact_area_mm2 : float
-        Area of the touching part of the top surface (reference configuration), mm^2.
-    max_penetration_mm : float
-        Largest distance of a top-surface node inside the probe face, mm (0: none).
-    pressure_force_n : float
-        Integral of the contact pressure along the face axis (the nodal forces), N.
-    support_force_n : float
-        Reaction of the supports (bottom) along the face axis, N (equals the former
-        at equilibrium).
-    rounds : int
-        Active-set rounds (over all gap updates).
-    solves : int
-        Back substitutions (a few per round: the nodal springs' multiplier updates).
-    factorisations : int
-        Numeric MUMPS factorisations of this depth's solve (one per round; for
-        ``gap="exact"`` also one per update of the face's normals).
-    gap : str
-        ``linearised`` or ``exact`` (:class:`ContactFEM`).
-    pressure_samples : (M, 4) ndarray
-        Top nodes in contact: reference x, y, z (mm) and nodal pressure (N/mm^2).
-    """
-
-    fem_model: str = "linear"
-    contact_model: str = "contact"
-    contact_width_mm: float = 0.0
-    contact_area_mm2: float = 0.0
-    max_penetration_mm: float = 0.0
-    pressure_force_n: float = 0.0
-    support_force_n: float = 0.0
-    rounds: int = 0
-    solves: int = 0
-    factorisations: int = 0
-    load_steps: int = 1
-    gap: str = "exact"
-    pressure_samples: np.ndarray | None = None
-
-    def scaled(self, factor: float) -> Deformation:
-        """Only ``factor == 1``: a contact solution does not scale with depth."""
-        if float(factor) == 1.0:
-            return self
-        raise ValueError("a contact deformation does not scale with the depth: solve each "
-                         "depth (fem.linear.contact.ContactFEM.solve)")
 
 
 class ContactFEM(FEM):

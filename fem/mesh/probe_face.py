@@ -106,3 +106,40 @@ def edge_radius_mm(scene: Scene) -> float:
     """The scene's ``FEM.EdgeRadius`` or the default, mm."""
     r = scene.fem.edge_radius_mm
     return DEFAULT_EDGE_RADIUS_MM if r is None else float(r)
+
+
+def touch_offset_mm(frame, half_width_mm, half_elevation_mm, radius_mm) -> float:
+    """``t0``: the face centre's travel along ``n`` from Position at first touch, mm (<= 0).
+
+    The probe's lowest point is a corner of ``Q`` minus ``R`` in y; it reaches the top
+    face (Position's y) when ``(t - R) n_y - a |l_y| - b |e_y| - R = 0``.
+
+    Parameters
+    ----------
+    frame : (3, 3) array_like
+        Columns: lateral ``l``, elevation ``e`` and depth ``n`` unit vectors (world).
+    half_width_mm, half_elevation_mm : float
+        Half sizes ``a``, ``b`` of the flat face, mm.
+    radius_mm : float
+        Edge radius ``R``, mm.
+    """
+    f = np.asarray(frame, float)
+    lat, elev, n = f[:, 0], f[:, 1], f[:, 2]
+    reach = radius_mm + half_width_mm * abs(lat[1]) + half_elevation_mm * abs(elev[1])
+    return float(radius_mm + reach / n[1])
+
+
+def penetration_mm(points_mm, frame, centre_mm, half_sizes_mm, radius_mm) -> np.ndarray:
+    """(N,) ``g = R - dist(x, Q)`` of (N, 3) points against the face (> 0: inside), mm.
+
+    ``Q`` is the rectangle of half sizes ``half_sizes_mm`` = (a, b) spanned by the
+    frame's lateral and elevation vectors about ``centre_mm - R n``.
+    """
+    f = np.asarray(frame, float)
+    lat, elev, n = f[:, 0], f[:, 1], f[:, 2]
+    q0 = np.asarray(centre_mm, float) - radius_mm * n
+    r = np.asarray(points_mm, float).reshape(-1, 3) - q0
+    sl = np.clip(r @ lat, -half_sizes_mm[0], half_sizes_mm[0])
+    se = np.clip(r @ elev, -half_sizes_mm[1], half_sizes_mm[1])
+    d = r - sl[:, None] * lat - se[:, None] * elev
+    return radius_mm - np.linalg.norm(d, axis=1)
