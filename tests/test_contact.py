@@ -158,7 +158,7 @@ def test_rocked_30_degrees_deep_push_reaches_the_exact_gap_fixed_point():
     # plain update of the face's position across its axis shrank its change by only about
     # 0.66 per update here: 23 updates > GEOMETRY_UPDATES (20), FemSolverError "did not
     # settle" (the default preset's failure of docs/bench-pose-table.md in small). With
-    # Anderson's mixing (fem/linear/fixed_point.py) measured 9 updates, 20 factorisations.
+    # Anderson's mixing (fem/solvers/anderson.py) measured 9 updates, 20 factorisations.
     s = block_scene(ROCK_30, dim=(25.0, 25.0, 25.0), footprint=(12.0, 1.0), Patch="contact",
                     EdgeRadius=5.0, Resolution=2.0)
     model = contact.build(s, 4.5, comm=COMM)

@@ -1,4 +1,4 @@
-"""Anderson acceleration (fem.linear.fixed_point) on a linear fixed point with a known answer.
+"""Anderson acceleration (fem.solvers.anderson) on a linear fixed point with a known answer.
 
 On ``x = G(x) = M x + b`` in n dimensions, Anderson's type-II mixing with depth >= n is
 GMRES on ``(I - M) x = b`` (Walker & Ni 2011, section 2.2), so it reaches the fixed point
@@ -9,7 +9,7 @@ only by the spectral radius (here 0.95) per step.
 import numpy as np
 from mpi4py import MPI
 
-from fem.linear.fixed_point import AndersonMixer
+from fem.solvers.anderson import AndersonMixer
 
 
 def _problem():

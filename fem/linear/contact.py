@@ -60,10 +60,10 @@ from fem.evaluation.deformation import (
 from fem.evaluation.lattice import sample_centroids_mm
 from fem.linear.contact_pdas import MAX_ROUNDS as MAX_ACTIVE_SET_ROUNDS
 from fem.linear.contact_pdas import SPRING_FACTOR, ActiveSetSolver, stiffness_matrix
-from fem.linear.fixed_point import AndersonMixer
 from fem.linear.model import FEM, check_depth, displacement_form, lame_parameters, strain
 from fem.mesh.probe_face import penetration_mm, touch_offset_mm
 from fem.mesh.volume import Volume
+from fem.solvers.anderson import AndersonMixer
 from phantoms.errors import SceneError
 
 PENETRATION_TOL_MM = 1e-6
@@ -77,7 +77,7 @@ GEOMETRY_UPDATES = 20
 
 ANDERSON_DEPTH = 5
 """Past updates of the face's position that Anderson's mixing combines
-(:mod:`fem.linear.fixed_point`; ``gap="exact"``). The plain update converges linearly, by
+(:mod:`fem.solvers.anderson`; ``gap="exact"``). The plain update converges linearly, by
 only 0.66 per update on the thesis scene rocked 30 degrees at 4.5 mm: 22 updates, beyond
 :data:`GEOMETRY_UPDATES` (issue 16)."""
 

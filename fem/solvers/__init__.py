@@ -1,5 +1,6 @@
-"""Newton through PETSc SNES with load stepping, and MUMPS error diagnostics.
+"""Newton through PETSc SNES with load stepping, Anderson mixing, MUMPS error diagnostics.
 
+- ``anderson``: Anderson's mixing of a fixed-point iteration (the contact model's gap updates)
 - ``mumps_errors``: MUMPS error codes as messages
 - ``newton``: Newton through PETSc SNES, load stepping with step cutting
 """
