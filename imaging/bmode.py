@@ -32,8 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage, signal
 
+from imaging import tgc
 from imaging.psf import PSF, psf_from_settings
 from imaging.splat import SPLAT_HALF_WIDTH_SIGMA, splat_beam
+from imaging.tgc import attenuation_gain
 from phantoms.errors import SceneError, SceneWarning
 from phantoms.scene import ImagingSettings
 
@@ -195,26 +197,6 @@ def _check_inputs(positions, amplitudes, width_mm, depth_mm):
         raise SceneError("probe_positions_mm contains NaN or infinite coordinates",
                          field="probe_positions_mm")
     return positions, amplitudes
-
-
-def attenuation_gain(depth_mm, settings: ImagingSettings) -> np.ndarray:
-    """Two-way amplitude attenuation ``10^(-alpha f0 2 z / 20)`` at ``depth_mm``.
-
-    Parameters
-    ----------
-    depth_mm : array_like of float, mm
-    settings : phantoms.ImagingSettings
-        ``attenuation_db_cm_mhz`` (alpha) and ``centre_frequency_mhz`` (f0).
-
-    Returns
-    -------
-    ndarray of float
-        Amplitude factor in (0, 1]; 1 when the attenuation is 0. The downshift
-        of the centre frequency with depth is neglected.
-    """
-    loss_db = (settings.attenuation_db_cm_mhz * settings.centre_frequency_mhz
-               * 2.0 * np.asarray(depth_mm, dtype=float) / 10.0)
-    return 10.0 ** (-loss_db / 20.0)
 
 
 def _scatterer_map(positions, amplitudes, psf, settings, depth_axis, lateral_axis):
@@ -469,8 +451,6 @@ def image_from_baseband(baseband, depth_axis, lateral_axis, width_mm, depth_mm, 
     -------
     Image
     """
-    from imaging import tgc
-
     rf_depth = depth_axis.samples_mm
     baseband, gain = tgc.apply(baseband, rf_depth, settings,
                                attenuation_modelled=attenuation_modelled)

@@ -6,7 +6,7 @@ to the I/Q image and the RF, envelope and B-mode all carry it. Forms
 (:func:`phantoms.probes.check_tgc` reads them):
 
 * ``false``: none. ``true``: undo the modelled two-way attenuation exactly
-  (``1 / imaging.attenuation_gain``; nothing when the model has none, as SIMUS here).
+  (``1 /`` :func:`attenuation_gain`; nothing when the model has none, as SIMUS here).
 * a number: a slope in dB/cm of depth, ``gain_db = slope * z / 10``.
 * ``[[z_1, g_1], [z_2, g_2], ...]``: gain in dB at depths in mm, linear in between,
   constant beyond the ends (a scanner's TGC sliders).
@@ -37,6 +37,26 @@ AUTO_SMOOTHING_MM = 0.3
 
 #: Largest gain auto-TGC applies, dB (rows with nearly no signal are not blown up).
 AUTO_MAX_GAIN_DB = 60.0
+
+
+def attenuation_gain(depth_mm, settings: ImagingSettings) -> np.ndarray:
+    """Two-way amplitude attenuation ``10^(-alpha f0 2 z / 20)`` at ``depth_mm``.
+
+    Parameters
+    ----------
+    depth_mm : array_like of float, mm
+    settings : phantoms.ImagingSettings
+        ``attenuation_db_cm_mhz`` (alpha) and ``centre_frequency_mhz`` (f0).
+
+    Returns
+    -------
+    ndarray of float
+        Amplitude factor in (0, 1]; 1 when the attenuation is 0. The downshift
+        of the centre frequency with depth is neglected.
+    """
+    loss_db = (settings.attenuation_db_cm_mhz * settings.centre_frequency_mhz
+               * 2.0 * np.asarray(depth_mm, dtype=float) / 10.0)
+    return 10.0 ** (-loss_db / 20.0)
 
 
 def describe(tgc) -> str:
@@ -73,8 +93,6 @@ def gain_db(baseband, depth_mm, settings: ImagingSettings, *, attenuation_modell
         Gain in dB; ``None`` when no gain is applied (``false``, or ``true`` without
         attenuation).
     """
-    from imaging.bmode import attenuation_gain
-
     tgc = settings.tgc
     z = np.asarray(depth_mm, dtype=float)
     if isinstance(tgc, bool | np.bool_):
@@ -113,8 +131,6 @@ def apply(baseband, depth_mm, settings: ImagingSettings, *, attenuation_modelled
         A new array (the input is not changed); the input itself when no gain applies.
     gain_db : (n_depth,) ndarray of float or None
     """
-    from imaging.bmode import attenuation_gain
-
     gain = gain_db(baseband, depth_mm, settings, attenuation_modelled=attenuation_modelled)
     if gain is None:
         return baseband, None
