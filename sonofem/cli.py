@@ -315,6 +315,7 @@ class _DeprecatedForce(argparse.Action):
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = argparse.ArgumentParser(prog="sonofem", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=version_text())
     sub = parser.add_subparsers(dest="command", required=True)
 
     lenient_help = 'unknown scene keys are warnings, not errors (as "Lenient": true)'
@@ -404,7 +405,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _with_scene_file(exc, args) -> str:
+    """The message, prefixed with the scene file when it names a scene key but no file.
+
+    Checks made after loading (pose, footprint, depth, plan) raise with the field only; the
+    parser's own errors already carry the file.
+    """
+    scene = getattr(args, "scene", None)
+    field = getattr(exc, "field", None)
+    if (isinstance(exc, SceneError) and exc.source is None and scene and field
+            and not field.startswith("-")):
+        return f"{scene}: {exc}"
+    return str(exc)
+
+
+def version_text() -> str:
+    """``sonofem X.Y.Z (Python A.B.C)``: what ``sonofem --version`` prints (no dolfinx import)."""
+    import platform
+
+    from sonofem import __version__
+
+    return f"sonofem {__version__} (Python {platform.python_version()})"
+
+
 def _report_warnings(caught) -> None:
+    if not _is_rank_zero():  # under mpirun: once, by rank 0
+        return
     seen = set()
     for w in caught:
         text = str(w.message)
@@ -421,6 +447,9 @@ def main(argv=None) -> int:
     """
     from_console = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["--version"]:  # before any parser is built
+        print(version_text())
+        return 0
     if argv[:1] == ["scatterers"]:  # SCUS's job: none of the other commands' parsers/imports
         from sonofem.scatterers_command import build_parser as scatterers_parser
 
@@ -440,12 +469,14 @@ def main(argv=None) -> int:
                 interrupt.start()
             return args.func(args)
         except (SceneError, ValueError) as exc:
-            print(f"sonofem: error: {exc}", file=sys.stderr)
+            if _is_rank_zero():  # under mpirun every rank meets the same input error
+                print(f"sonofem: error: {_with_scene_file(exc, args)}", file=sys.stderr)
             return EXIT_USAGE
         except KeyboardInterrupt:
             interrupt.reset()
-            print("sonofem: interrupted; no output was written under a final name",
-                  file=sys.stderr)
+            if _is_rank_zero():
+                print("sonofem: interrupted; no output was written under a final name",
+                      file=sys.stderr)
             interrupted = True
             return EXIT_INTERRUPTED
         finally:

@@ -24,8 +24,19 @@ def versions() -> dict:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
-            out[name] = "none"
+            # Debian's python3-h5py ships no distribution metadata (issue 25): the module's
+            # own version, when it is installed
+            out[name] = _module_version(name)
     return out
+
+
+def _module_version(name: str) -> str:
+    import importlib
+
+    try:
+        return str(importlib.import_module(name).__version__)
+    except (ImportError, AttributeError):
+        return "none"
 
 
 def write_sequence_h5(seq, path) -> Path:

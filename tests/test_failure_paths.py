@@ -435,3 +435,82 @@ def test_accurate_neo_hookean_with_a_rounded_face_refused_before_the_mesh(tmp_pa
     assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
     assert "1,940,715 P2 dofs, more than the 1,000,000" in err and "rounded face" in err
     assert not out.exists()
+
+
+# -- smaller items (finding 8) ---------------------------------------------------------------
+
+def test_version_option(capsys):
+    """``sonofem --version``: the package's version (pyproject.toml's), and Python's."""
+    import platform
+    import tomllib
+
+    from .conftest import ROOT
+
+    expected = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert cli.main(["--version"]) == 0
+    assert capsys.readouterr().out == (f"sonofem {expected} (Python "
+                                       f"{platform.python_version()})\n")
+
+
+@pytest.mark.parametrize(("edit", "field"), [
+    (lambda d: d["AcquisitionZone"].__setitem__(
+        "Rotation", {"Angle": 50, "Axis": {"x": 1, "y": 0, "z": 0}}),
+     "AcquisitionZone.Rotation"),
+    (lambda d: d["AcquisitionZone"]["Position"].__setitem__("z", 9.5),
+     "AcquisitionZone.Position"),
+])
+def test_pose_errors_name_the_scene_file(tmp_path, capsys, edit, field):
+    """A 50-degree tilt (beyond the 30 the FEM presses) and a footprint off the top face
+    (6 mm wide at z = 9.5 of a 10 mm block) are found after loading; the error names the
+    file as the parser's errors do (README)."""
+    scene = small_scene(tmp_path)
+    data = json.loads(scene.read_text())
+    edit(data)
+    scene.write_text(json.dumps(data))
+    assert cli.main(["validate", str(scene)]) == cli.EXIT_USAGE
+    lines = error_lines(capsys.readouterr().err)
+    assert len(lines) == 1 and lines[0].startswith(f"sonofem: error: {scene}: {field}: ")
+
+
+def test_sequence_versions_record_h5py():
+    """Debian's python3-h5py has no distribution metadata: the module's __version__."""
+    import h5py
+
+    from sonofem import elastography_io
+
+    assert elastography_io.versions()["h5py"] == h5py.__version__ != "none"
+
+
+def test_probe_response_cache_follows_xdg(monkeypatch, tmp_path):
+    """$SONOFEM_CACHE_DIR, else $XDG_CACHE_HOME/sonofem (absolute only, XDG base directory
+    specification), else ~/.cache/sonofem."""
+    from pathlib import Path
+
+    from fem.realtime import cache
+
+    monkeypatch.delenv(cache.ENV_VAR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache.cache_dir() == tmp_path / "xdg" / "sonofem"
+    monkeypatch.setenv(cache.ENV_VAR, str(tmp_path / "own"))
+    assert cache.cache_dir() == tmp_path / "own"
+    monkeypatch.delenv(cache.ENV_VAR)
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/cache")
+    assert cache.cache_dir() == Path.home() / ".cache" / "sonofem"
+
+
+def test_neo_hookean_timings_include_newton(tmp_path):
+    """The frame's stage times list the Newton load path (was: 2 s listed of 50 s): at
+    least the sum of the accepted steps' seconds the progress lines report."""
+    import re
+
+    from phantoms import load_scene
+    from sonofem import pipeline
+
+    scene = load_scene(small_scene(tmp_path, depth_mm=1.0, model="neo-hookean"))
+    said = []
+    deformation = pipeline.solve_deformation(scene, progress=said.append)
+    frame = pipeline.simulate(scene, deformation=deformation)
+    steps = [float(m.group(1)) for line in said
+             if (m := re.search(r"neo-Hookean step to .*, ([0-9.]+) s$", line))]
+    assert deformation.fem_model == "neo-hookean" and steps
+    assert frame.timings_s["fem_newton"] >= sum(steps) - 0.01 * len(steps)

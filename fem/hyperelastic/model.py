@@ -424,7 +424,8 @@ class HyperelasticFEM(FEM):
             self.accept_step(rep, progress)
             if after is not None:
                 after(rep)
-            if is_stop:
+            if is_stop:  # the stop's deformation carries the Newton time so far (issue 25)
+                self.timings["newton_s"] = time.perf_counter() - start
                 on_stop(rep.depth_mm)
 
         start = time.perf_counter()

@@ -27,12 +27,19 @@ ENV_VAR = "SONOFEM_CACHE_DIR"
 
 
 def cache_dir(folder=None) -> Path:
-    """The cache folder: ``folder``, else ``$SONOFEM_CACHE_DIR``, else ``~/.cache/sonofem``."""
+    """The cache folder of the precomputed probe responses.
+
+    ``folder``, else ``$SONOFEM_CACHE_DIR``, else ``$XDG_CACHE_HOME/sonofem`` (the XDG base
+    directory specification; a relative value is ignored), else ``~/.cache/sonofem``.
+    """
     if folder is not None:
         return Path(folder)
     env = os.environ.get(ENV_VAR)
     if env:
         return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    if xdg and os.path.isabs(xdg):  # the specification ignores a relative path
+        return Path(xdg) / "sonofem"
     return Path.home() / ".cache" / "sonofem"
 
 
