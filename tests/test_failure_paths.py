@@ -514,3 +514,57 @@ def test_neo_hookean_timings_include_newton(tmp_path):
              if (m := re.search(r"neo-Hookean step to .*, ([0-9.]+) s$", line))]
     assert deformation.fem_model == "neo-hookean" and steps
     assert frame.timings_s["fem_newton"] >= sum(steps) - 0.01 * len(steps)
+
+
+# -- forced Newton divergence, Ctrl-C in the precompute ---------------------------------------
+
+def test_forced_newton_divergence_is_the_documented_one_line_stop(tmp_path, capsys,
+                                                                   monkeypatch):
+    """Every Newton solve stops on its iteration limit (1 iteration, unreachable tolerance):
+    the load stepping halves the step down to the minimum, then the run stops with the one
+    line "Newton failed ... the model reached 0 mm" and exit 2, nothing written (on Debian
+    12 this path raised AttributeError, finding 3). Under FEM.Model auto the same failure
+    keeps the linear solution and says why (exit 0)."""
+    from fem.solvers import newton
+
+    real_init = newton.NewtonSolver.__init__
+
+    def diverging(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        self.max_iterations, self.rtol = 1, 1e-300
+
+    monkeypatch.setattr(newton.NewtonSolver, "__init__", diverging)
+    monkeypatch.setattr(newton, "REUSE_MAX_ITERATIONS", 1)
+    scene = small_scene(tmp_path, depth_mm=1.0, model="neo-hookean")
+    out = tmp_path / "out"
+    code = cli.main(["run", str(scene), "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
+    assert "Newton failed from 0 mm" in err and "the model reached 0 mm" in err
+    assert not out.exists() and _left_over(tmp_path) == ["scene.json"]
+    # auto: the linear solution at 1 mm into 10 mm is out of its range (compression > 0.07)
+    code = cli.main(["run", str(scene), "-o", str(out), "--quiet", "--model", "auto"])
+    err = capsys.readouterr().err
+    assert code == 0 and error_lines(err) == [] and "Traceback" not in err
+    assert "the neo-Hookean model failed" in err and "keeping the linear solution" in err
+
+
+def test_sigint_during_the_precompute_leaves_no_cache_entry(tmp_path, capsys, monkeypatch):
+    """Ctrl-C right after the probe response's factorisation (``sweep --path``): exit 130,
+    one line, no output folder, nothing under a final name in the cache folder."""
+    import signal
+
+    from fem.realtime import precompute
+
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        pytest.skip("SIGINT is not Python's default handler in this process")
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("SONOFEM_CACHE_DIR", str(cache))
+    _raise_sigint_after(precompute, "_factorise", monkeypatch)
+    scene = small_scene(tmp_path, depth_mm=0.5)
+    out = tmp_path / "out"
+    code = cli.main(["sweep", str(scene), "-o", str(out), "--path=-1:1:1", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INTERRUPTED and len(_interrupted_lines(err)) == 1
+    assert "Traceback" not in err and not out.exists()
+    assert not cache.exists() or [p for p in cache.rglob("*") if not p.name.startswith(".")] == []
