@@ -67,6 +67,10 @@ def median(values) -> float:
     return float(np.median(values)) if len(values) else float("nan")
 
 
+def p90(values) -> float:
+    return float(np.percentile(values, 90)) if len(values) else float("nan")
+
+
 async def measure(url: str, seconds: float, presses: int, screenshot: Path | None) -> dict:
     async with Chromium(width=1000, height=760) as browser:
         await browser.open(url)
@@ -135,11 +139,11 @@ def main() -> int:
     print("| measure | value |")
     print("|---|---:|")
     print(f"| single presses: input-to-frame latency, median (p90, max) | {median(single):.1f} "
-          f"({np.percentile(single, 90):.1f}, {single.max():.1f}) ms, {len(single)} presses |")
+          f"({p90(single):.1f}, {max(single, default=np.nan):.1f}) ms, {len(single)} presses |")
     print(f"| driven at 60 Hz: frames/s drawn in the browser | {fps:.1f} ({r['frames']} frames "
           f"in {r['ms'] / 1e3:.1f} s) |")
     print(f"| driven: latency of the inputs drawn, median (p90) | {median(driven):.1f} "
-          f"({np.percentile(driven, 90):.1f}) ms; {r['coalesced']} inputs merged |")
+          f"({p90(driven):.1f}) ms; {r['coalesced']} inputs merged |")
     for key, name in (("frame", "server frame (realtime.frame_at)"),
                       ("deformation", "... patch solve + superposition"),
                       ("scatterers", "... scatterer update"), ("bmode", "... B-mode"),

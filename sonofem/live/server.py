@@ -443,7 +443,16 @@ async def serve(scene, plan: LivePlan, *, host: str = "127.0.0.1", port: int = 8
         await _precompute(state, prepare, build, progress)
         info["state"] = "ready"
         info["state_obj"] = state
-        state.probe = LiveProbe(scene, state.response, plan)
+        probe = LiveProbe(scene, state.response, plan)
+        # one pressed frame before serving: it builds what the first frames would (the point
+        # table of the response at the scatterers, PSF kernels, compiled kernels)
+        state.phase = dict(state.phase, message="first frame (point table, kernels)")
+        await state.broadcast_json({"type": "phase", "phase": state.phase})
+        start = time.perf_counter()
+        await asyncio.get_running_loop().run_in_executor(
+            state.pool, probe.render, Pose(0.0, plan.max_depth_mm))
+        progress(f"first frame in {time.perf_counter() - start:.1f} s")
+        state.probe = probe
         state.phase = {"state": "ready", "message": "", "elapsed_s": state.phase["elapsed_s"]}
         await state.broadcast_json(state.hello())
         state.set_pose({"slide_mm": 0.0, "depth_mm": 0.0}, None)
