@@ -307,3 +307,10 @@ def test_benchmarks_do_not_import_the_tests():
             bad += [f"{file.name}:{node.lineno}" for n in names
                     if n == "tests" or n.startswith("tests.")]
     assert bad == []
+
+
+def test_the_ksp_is_created_in_one_place():
+    # issue 24: the linear solvers' KSP set-up is written once (fem/solvers/ksp.py)
+    makers = sorted(f.relative_to(ROOT).as_posix() for f in (ROOT / "fem").rglob("*.py")
+                    if "PETSc.KSP().create" in f.read_text())
+    assert makers == ["fem/solvers/ksp.py"]

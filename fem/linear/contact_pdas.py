@@ -30,6 +30,7 @@ from petsc4py import PETSc
 
 from fem import compat
 from fem.evaluation.deformation import FemSolverError
+from fem.solvers.ksp import MUMPS_CHOLESKY, clear_options, make_ksp
 
 SPRING_FACTOR = 1e5
 """Nodal spring ``k = SPRING_FACTOR * E_max * h_min`` (N/mm) holding an active node on
@@ -116,17 +117,7 @@ class ActiveSetSolver:
             self.A.setValues(g, g, self.k * block, addv=compat.ADD_VALUES)
         self.A.assemble()
         if self._ksp is None:
-            ksp = PETSc.KSP().create(self.comm)
-            ksp.setOptionsPrefix(self.prefix)
-            options = PETSc.Options()
-            opts = {"ksp_type": "preonly", "pc_type": "cholesky",
-                    "pc_factor_mat_solver_type": "mumps", "mat_mumps_icntl_14": 80}
-            for key, value in opts.items():
-                options[self.prefix + key] = value
-            self._keys = [self.prefix + key for key in opts]
-            ksp.setOperators(self.A)
-            ksp.setFromOptions()
-            self._ksp = ksp
+            self._ksp, self._keys = make_ksp(self.comm, self.A, self.prefix, MUMPS_CHOLESKY)
         else:
             self._ksp.setOperators(self.A)
         try:
@@ -134,9 +125,7 @@ class ActiveSetSolver:
         except PETSc.Error as exc:
             raise FemSolverError(f"contact model: MUMPS factorisation failed ({exc})") from None
         finally:
-            options = PETSc.Options()
-            for key in self._keys:
-                options.delValue(key)
+            clear_options(self._keys)
         self._factored = active.copy()
         self.factorisations += 1
 

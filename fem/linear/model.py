@@ -25,7 +25,7 @@ from fem import compat
 from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
 from fem.evaluation.lattice import TensorField, lattice_positions, sample_centroids_mm
 from fem.mesh.volume import Volume, check_materials
-from fem.solvers import mumps_errors
+from fem.solvers import ksp, mumps_errors
 from fem.solvers.newton import factorisation_estimate_s
 from phantoms import interrupt
 from phantoms.errors import SceneError, SceneWarning
@@ -222,8 +222,7 @@ class FEM:
 
     def _options(self):
         if self.solver == "mumps":
-            opts = {"ksp_type": "preonly", "pc_type": "cholesky",
-                    "pc_factor_mat_solver_type": "mumps", "mat_mumps_icntl_14": 80}
+            opts = dict(ksp.MUMPS_CHOLESKY)
         else:
             opts = {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": 1e-10,
                     "ksp_atol": 0.0, "ksp_max_it": 2000, "mg_levels_ksp_type": "chebyshev",
@@ -255,24 +254,14 @@ class FEM:
         return PETSc.NullSpace().create(vectors=basis, comm=self.comm)
 
     def _make_ksp(self):
-        ksp = PETSc.KSP().create(self.comm)
-        ksp.setOptionsPrefix(self.prefix)
-        options = PETSc.Options()
-        opts = self._options()
-        for key, value in opts.items():
-            options[self.prefix + key] = value
         if self.solver == "cg-gamg":
             self.A.setNearNullSpace(self._rigid_body_modes())
-        ksp.setOperators(self.A)
-        ksp.setFromOptions()
-        self._option_keys = [self.prefix + key for key in opts]
-        return ksp
+        solver, self._option_keys = ksp.make_ksp(self.comm, self.A, self.prefix, self._options())
+        return solver
 
     def _clear_options(self):
         """Remove this solver's entries from PETSc's global options database."""
-        options = PETSc.Options()
-        for key in getattr(self, "_option_keys", ()):
-            options.delValue(key)
+        ksp.clear_options(getattr(self, "_option_keys", ()))
         self._option_keys = []
 
     # -- solve ----------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from fem.linear.model import ELEMENT_DEGREE, displacement_form
 from fem.mesh.probe import Probe
 from fem.mesh.volume import Volume, build_axes
 from fem.presets import MeshSizes
+from fem.solvers.ksp import MUMPS_CHOLESKY, clear_options, make_ksp
 from fem.solvers.newton import factorisation_estimate_s
 from phantoms import interrupt
 from phantoms.errors import SceneError
@@ -269,15 +270,7 @@ def _bottom_clamped_matrix(volume: Volume, degree: int):
 
 def _factorise(A):
     prefix = f"sonofem_condensed{next(_prefix_counter)}_"
-    opts = {"ksp_type": "preonly", "pc_type": "cholesky",
-            "pc_factor_mat_solver_type": "mumps", "mat_mumps_icntl_14": 80}
-    options = PETSc.Options()
-    for key, value in opts.items():
-        options[prefix + key] = value
-    ksp = PETSc.KSP().create(MPI.COMM_SELF)
-    ksp.setOptionsPrefix(prefix)
-    ksp.setOperators(A)
-    ksp.setFromOptions()
+    ksp, keys = make_ksp(MPI.COMM_SELF, A, prefix, MUMPS_CHOLESKY)
     dofs = A.getSize()[0]
     try:
         with interrupt.uninterruptible(  # a Ctrl-C stops after it (said at once)
@@ -288,8 +281,7 @@ def _factorise(A):
         raise SceneError(f"factorisation of the bottom-clamped stiffness failed ({exc}): "
                          "check that E > 0 everywhere and nu < 0.5", "FEM") from None
     finally:
-        for key in opts:
-            options.delValue(prefix + key)
+        clear_options(keys)
     FACTORISATIONS["count"] += 1
     return ksp
 
