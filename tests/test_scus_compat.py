@@ -239,3 +239,22 @@ def test_command_writes_the_rows_of_extract(tmp_path, mode):
     head = 83 if mode == "SPACE" else 0
     assert got[:head] == want[:head] and len(got) == len(want) > head + 1000
     assert sorted(got[head:]) == sorted(want[head:])
+
+
+def test_command_imports_nothing_heavy(tmp_path):
+    # sonofem scatterers starts as lightly as it can (docs/bench-scatterers.md): none of
+    # dolfinx, matplotlib, numba (below AUTO_NUMBA_MIN_SCATTERERS), h5py, scipy or the
+    # live view's asyncio/multiprocessing is imported on its way to the file.
+    import subprocess
+    import sys
+
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(REF["files"]["scene"]))
+    heavy = ("dolfinx", "matplotlib", "numba", "h5py", "scipy", "ufl", "petsc4py", "mpi4py",
+             "asyncio", "multiprocessing", "pymust", "PIL", "pyvista")
+    code = ("import sys\nfrom sonofem import cli\n"
+            f"code = cli.main(['scatterers', {str(scene)!r}, '-o', {str(tmp_path / 'o.txt')!r}])\n"
+            f"print(code, [m for m in {heavy!r} if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).parents[1]).stdout.split("\n")
+    assert out[-2] == "0 []", out
