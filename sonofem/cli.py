@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from phantoms import SceneError, interrupt, load_scene
+from sonofem.cliargs import DeprecatedForce
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -299,17 +300,7 @@ def _refuse_existing(outdir, overwrite: bool) -> None:
     check_output_dir(outdir, overwrite=overwrite)
 
 
-class _DeprecatedForce(argparse.Action):
-    """``--force``: the old name of ``--overwrite`` (it collides with the scene's Force)."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        if values is not None:
-            parser.error(f"--force {values}: --force is the deprecated name of --overwrite, "
-                         "not the probe force; set Force in the scene, or sweep forces with "
-                         "--forces A:B:STEP")
-        print("sonofem: warning: --force is deprecated (it reads like the probe's Force): "
-              "use --overwrite", file=sys.stderr)
-        namespace.overwrite = True
+_DeprecatedForce = DeprecatedForce  # its former name here
 
 
 def build_parser() -> argparse.ArgumentParser:

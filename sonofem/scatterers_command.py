@@ -28,7 +28,7 @@ machine's noise. The file holds the same scatterers whatever the chunk; their or
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``sonofem scatterers`` on the parser ``p``."""
-    from sonofem.cli import _DeprecatedForce
+    from sonofem.cliargs import DeprecatedForce
 
     p.add_argument("scene", help="scene JSON file")
     p.add_argument("-o", "--output", help="output file (default: the scene's OutFile.Name)")
@@ -40,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="text files: scus = 6 significant digits as SCUS writes (default), full = 17 (exact)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
-    p.add_argument("--force", action=_DeprecatedForce, nargs="?", default=None,
+    p.add_argument("--force", action=DeprecatedForce, nargs="?", default=None,
                    help="deprecated name of --overwrite")
     p.add_argument("--lenient", action="store_true",
                    help='unknown scene keys are warnings, not errors (as "Lenient": true)')
