@@ -257,11 +257,11 @@ class HyperelasticFEM(FEM):
         """
         petsc = compat.petsc
         if getattr(self, "_r_vec", None) is None:
-            self._r_vec = petsc.create_vector(self.newton._R)
+            self._r_vec = petsc.create_vector(self.newton.residual_form)
         vec = self._r_vec
         with vec.localForm() as local:
             local.set(0.0)
-        petsc.assemble_vector(vec, self.newton._R)
+        petsc.assemble_vector(vec, self.newton.residual_form)
         vec.ghostUpdate(addv=compat.ADD, mode=compat.REVERSE)
         vec.ghostUpdate(addv=compat.INSERT, mode=compat.FORWARD)
         with vec.localForm() as local:

@@ -324,6 +324,11 @@ class NewtonSolver:
 
     # -- use ------------------------------------------------------------------------------
 
+    @property
+    def residual_form(self):
+        """The compiled residual form (dolfinx), to assemble it without boundary conditions."""
+        return self._R
+
     def set_bcs(self, bcs) -> None:
         """Dirichlet conditions of the next solve (their values may change in place)."""
         self.bcs = list(bcs)
