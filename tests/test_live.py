@@ -383,6 +383,33 @@ def test_live_script_errors_name_the_entry(tmp_path, text, says):
     assert says in str(err.value)
 
 
+def test_live_other_interface_needs_the_token(live, tmp_path):
+    import urllib.error
+
+    env = dict(os.environ, SONOFEM_CACHE_DIR=str(live["tmp"] / "cache"), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sonofem.cli", "live", str(live["scene"]), "--port", "0",
+         "--host", "0.0.0.0", "--slide", str(SLIDE_MM), "--max-depth", str(MAX_DEPTH_MM)],
+        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        shown = proc.stdout.readline().split()[-1]
+        base, token = shown.split("?token=")
+        local = "http://127.0.0.1:" + base.rsplit(":", 1)[1]
+        with pytest.raises(urllib.error.HTTPError) as denied:
+            urllib.request.urlopen(local + "status", timeout=30)
+        with urllib.request.urlopen(f"{local}status?token={token}", timeout=30) as r:
+            allowed = json.loads(r.read())
+        with pytest.raises(urllib.error.HTTPError) as wrong:
+            urllib.request.urlopen(f"{local}?token=x{token}", timeout=30)
+    finally:
+        stop(proc)
+    codes = [denied.value.code, wrong.value.code]
+    denied.value.close()
+    wrong.value.close()
+    assert len(token) >= 20 and codes == [403, 403]
+    assert "state" in allowed
+
+
 def test_live_ctrl_c_stops_the_server_cleanly(live):
     """Last of the shared server's tests: still serving after them, it stops on Ctrl-C."""
     proc = live["proc"]

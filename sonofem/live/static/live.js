@@ -195,7 +195,7 @@
     const span = hi - lo;
     const step = span > 30 ? 10 : span > 12 ? 5 : span > 5 ? 2 : 1;
     const out = [];
-    for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-9; v += step) out.push(v);
+    for (let v = Math.ceil(lo / step - 1e-3) * step; v <= hi + 1e-9; v += step) out.push(v);
     return out;
   }
 
