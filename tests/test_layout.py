@@ -314,3 +314,17 @@ def test_the_ksp_is_created_in_one_place():
     makers = sorted(f.relative_to(ROOT).as_posix() for f in (ROOT / "fem").rglob("*.py")
                     if "PETSc.KSP().create" in f.read_text())
     assert makers == ["fem/solvers/ksp.py"]
+
+
+def upward_imports(graph, order=LIBRARY):
+    """``module -> imported`` of every import from a later package of ``order``."""
+    rank = {p: i for i, p in enumerate(order)}
+    return sorted(f"{m} -> {d}" for m, deps in graph.items() for d in deps
+                  if rank[d.split(".")[0]] > rank[m.split(".")[0]])
+
+
+def test_packages_import_down_the_pipeline():
+    # phantoms -> fem -> scatterers -> imaging -> sonofem (function-level imports too)
+    assert upward_imports(import_graph(ROOT)) == []
+    assert upward_imports({"fem.api": {"sonofem.cli"}, "sonofem.cli": {"fem.api"}}) == [
+        "fem.api -> sonofem.cli"]
