@@ -287,6 +287,14 @@ def _interrupted_lines(text: str) -> list[str]:
     return [line for line in text.splitlines() if line.startswith("sonofem: interrupted")]
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT's default disposition (a job started in the
+    background without job control inherits SIGINT ignored, and Python then keeps it so)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_sigint_during_the_newton_solve_exits_within_2_s(tmp_path):
     """SIGINT after the first accepted neo-Hookean load step: exit 130 within 2 s, one line,
     no output folder and no staging folder (was: SIGINT at 9.6 s, exit at 84.9 s).
@@ -303,7 +311,8 @@ def test_sigint_during_the_newton_solve_exits_within_2_s(tmp_path):
     scene = small_scene(tmp_path, depth_mm=3.0, model="neo-hookean")
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "sonofem.cli", "run", str(scene), "-o",
-                             str(out)], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+                             str(out)], stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            preexec_fn=_default_sigint)
     lines = []
     try:
         for line in proc.stderr:
@@ -356,7 +365,8 @@ def test_sigint_inside_an_uninterruptible_call_is_said_at_once(tmp_path):
     from .conftest import ROOT
 
     proc = subprocess.Popen([sys.executable, "-c", _BLOCKED_CALL], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            preexec_fn=_default_sigint)
     try:
         assert proc.stdout.readline().strip() == "ready"
         time.sleep(0.2)  # inside the call

@@ -26,7 +26,7 @@ from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError
 from fem.evaluation.lattice import TensorField, lattice_positions, sample_centroids_mm
 from fem.mesh.volume import Volume, check_materials
 from fem.solvers import ksp, mumps_errors
-from fem.solvers.newton import factorisation_estimate_s
+from fem.solvers.load_steps import factorisation_estimate_s
 from phantoms import interrupt
 from phantoms.errors import SceneError, SceneWarning
 

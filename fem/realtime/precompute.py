@@ -30,7 +30,7 @@ from fem.mesh.probe import Probe
 from fem.mesh.volume import Volume, build_axes
 from fem.presets import MeshSizes
 from fem.solvers.ksp import MUMPS_CHOLESKY, clear_options, make_ksp
-from fem.solvers.newton import factorisation_estimate_s
+from fem.solvers.load_steps import factorisation_estimate_s
 from phantoms import interrupt
 from phantoms.errors import SceneError
 from phantoms.phantom import Phantom
