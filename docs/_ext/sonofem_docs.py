@@ -277,6 +277,23 @@ def write_changelog() -> None:
 
 GUIDE = ("scene", "volumes", "models", "poses", "realtime", "LIVE", "elastography", "mpi",
          "tradeoff", "imaging", "cli")
+GUIDE_TITLES = {
+    "scene": "The scene format", "volumes": "Image volumes", "models": "Models",
+    "poses": "Poses and contact", "realtime": "Real time", "LIVE": "The live simulator",
+    "elastography": "Elastography", "mpi": "MPI and clusters", "tradeoff": "Speed and accuracy",
+    "imaging": "Imaging", "cli": "The sonofem command"}
+GUIDE_WHAT = {
+    "scene": "the JSON scene, every key (generated from the reader), overlaps, units.",
+    "volumes": "labelled NIfTI, DICOM, NumPy or HDF5 volumes as tissue, one material per label.",
+    "models": "linear, neo-Hookean, and when `auto` picks which; the probe face.",
+    "poses": "turning, rocking (tilting) and fanning the probe; contact; where the image goes.",
+    "realtime": "depth and force sweeps from one solve; a sliding probe (`sweep --path`).",
+    "LIVE": "`sonofem live`, the probe moved by hand in the browser.",
+    "elastography": "compression sequences: true and tracked motion and strain.",
+    "mpi": "`mpirun -n N` for runs, sweeps and sequences; clusters.",
+    "tradeoff": "presets, `FEM.Resolution`, `sonofem bench`.",
+    "imaging": "the PSF, real MUST probes, SIMUS.",
+    "cli": "every subcommand and option, the output files, errors."}
 OWN_TOP = {"index", "getting-started", "changelog", "layout"}
 
 
@@ -318,8 +335,10 @@ def write_toc() -> None:
              + (_toctree("More", more) if more else [])
              + _toctree("History", ["changelog"]))
     INSERTS["index"] = ("<!-- generated: toc-index -->", "\n".join(index))
+    items = [f"- [{GUIDE_TITLES[g]}]({('../live' if live else 'live') if g == 'LIVE' else g}.md): "
+             f"{GUIDE_WHAT[g]}" for g in GUIDE]
     INSERTS["guide/index"] = ("<!-- generated: toc-guide -->", "\n".join(
-        ["```{toctree}", ":maxdepth: 1", "", *guide, "```", ""]))
+        [*items, "", "```{toctree}", ":hidden:", ":maxdepth: 1", "", *guide, "```", ""]))
 
 
 def generate(app, config) -> None:
