@@ -81,7 +81,8 @@ def precompute_estimate(scene: Scene, plan: LivePlan) -> dict:
     dict
         ``dofs``, ``top_dofs``, ``bytes`` (of the condensed arrays), ``cached`` (bool)
         and ``seconds``: a rough time, scaled from the measured thesis precomputes
-        (docs/bench-realtime.md: 79,443 dofs 7 s, 247,779 dofs 65 s on 2 cores).
+        (docs/bench-realtime.md: 79,443 dofs 7 s, 247,779 dofs 65 s on 2 cores) plus
+        :data:`CHILD_START_S`.
     """
     from fem.realtime import cache
     from fem.realtime.plan import plan_response
@@ -92,8 +93,13 @@ def precompute_estimate(scene: Scene, plan: LivePlan) -> dict:
     key = cache.cache_key(planned.description(scene.phantom))
     cached = cache.entry_path(key, None).is_file()
     seconds = 7.0 * (est["dofs"] / 79443.0) ** 1.95  # power law through the two figures
+    seconds += CHILD_START_S  # the precompute's own process imports dolfinx first
     return {"dofs": est["dofs"], "top_dofs": est["top_dofs"], "bytes": est["bytes"],
             "cached": bool(cached), "seconds": 0.1 if cached else float(seconds)}
+
+
+CHILD_START_S = 4.0
+"""Start of the precompute's child process, s (its imports: 4.0-4.5 s measured, loaded)."""
 
 
 @dataclass
