@@ -578,3 +578,27 @@ def test_sigint_during_the_precompute_leaves_no_cache_entry(tmp_path, capsys, mo
     assert code == cli.EXIT_INTERRUPTED and len(_interrupted_lines(err)) == 1
     assert "Traceback" not in err and not out.exists()
     assert not cache.exists() or [p for p in cache.rglob("*") if not p.name.startswith(".")] == []
+
+
+def test_mumps_out_of_memory_in_a_run_is_one_line_and_leaves_nothing(tmp_path):
+    """The neo-Hookean (mixed u-p, nu = 0.4995: MUMPS) run given 1 MB of MUMPS working
+    memory through PETSc's own PETSC_OPTIONS (ICNTL(23) of the run's one Newton solver,
+    prefix sonofem_newton0_): one line naming INFOG(1) = -19, exit 2, nothing written."""
+    import os
+    import subprocess
+    import sys
+
+    scene = small_scene(tmp_path, model="neo-hookean")
+    data = json.loads(scene.read_text())
+    data["Grid"]["WeightingObject"]["GeomObj"][0]["nu"] = 0.4995
+    scene.write_text(json.dumps(data))
+    out = tmp_path / "out"
+    env = dict(os.environ, PETSC_OPTIONS="-sonofem_newton0_mat_mumps_icntl_23 1")
+    run = subprocess.run([sys.executable, "-m", "sonofem.cli", "run", str(scene), "-o",
+                          str(out), "--quiet"], capture_output=True, text=True, env=env,
+                         cwd=tmp_path, timeout=600)
+    assert run.returncode == cli.EXIT_USAGE and "Traceback" not in run.stderr
+    lines = error_lines(run.stderr)
+    assert len(lines) == 1 and "MUMPS ran out of memory factorising the" in lines[0]
+    assert "INFOG(1) = -19" in lines[0] and 'FEM.Model "linear"' in lines[0]
+    assert not out.exists() and _left_over(tmp_path) == ["scene.json"]

@@ -39,13 +39,17 @@ def infog(ksp) -> tuple[int, int] | None:
         return None
 
 
-def out_of_memory_message(code: int, detail: int, dofs: int, element: str) -> str | None:
+LINEAR_HINT = ("use a coarser mesh (FEM.Preset \"fast\" or \"balanced\", or FEM.Resolution "
+               "> 1), FEM.Solver \"cg-gamg\" (far less memory), or a machine with more memory")
+"""What to do about an out-of-memory factorisation of the linear model."""
+
+
+def out_of_memory_message(code: int, detail: int, dofs: int, element: str,
+                          hint: str = LINEAR_HINT) -> str | None:
     """The user's message for an out-of-memory INFOG(1) ``code``, else None."""
     if code not in OUT_OF_MEMORY:
         return None
     size = f"{-detail} million" if detail < 0 else f"{detail:,}"
     return (f"MUMPS ran out of memory factorising the {dofs:,}-dof {element} system "
             f"(INFOG(1) = {code}: {OUT_OF_MEMORY[code]}; INFOG(2) = {size}); this is not a "
-            "problem of the materials: use a coarser mesh (FEM.Preset \"fast\" or "
-            "\"balanced\", or FEM.Resolution > 1), FEM.Solver \"cg-gamg\" (far less memory), "
-            "or a machine with more memory")
+            f"problem of the materials: {hint}")

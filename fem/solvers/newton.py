@@ -431,7 +431,10 @@ class NewtonSolver:
             return
         space = self.u.function_space
         dofs = int(space.dofmap.index_map.size_global * space.dofmap.index_map_bs)
-        message = mumps_errors.out_of_memory_message(*codes, dofs, "neo-Hookean tangent")
+        message = mumps_errors.out_of_memory_message(
+            *codes, dofs, "neo-Hookean tangent",
+            hint="use a coarser mesh (FEM.Preset \"fast\" or \"balanced\", or FEM.Resolution "
+                 "> 1), FEM.Model \"linear\", or a machine with more memory")
         if message is not None:
             raise FemSolverError(message)
 
