@@ -25,6 +25,7 @@
   let dragging = null;
   let limits = null;
   let target = { slide_mm: 0, depth_mm: 0 };
+  let viewDepth = Infinity;   // depth of view, mm (Infinity: the whole zone)
 
   function connect() {
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
@@ -114,10 +115,21 @@
     $("dr-value").textContent = msg.dynamic_range_db;
   }
 
+  function setViewRange(meta) {
+    const v = $("view");
+    const deepest = meta.axial_mm[1];
+    if (Number(v.max) !== Math.round(deepest * 10) / 10) {
+      v.min = Math.min(2, deepest);
+      v.max = Math.round(deepest * 10) / 10;
+      v.value = v.max;
+    }
+  }
+
   function onFrame(buffer) {
     const n = new DataView(buffer).getUint32(0, true);
     const meta = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 4, n)));
     const pixels = new Uint8Array(buffer, 4 + n);
+    setViewRange(meta);
     const t0 = performance.now();
     draw(meta, pixels);
     const now = performance.now();
@@ -178,7 +190,11 @@
     const dx = (meta.lateral_mm[1] - meta.lateral_mm[0]) / Math.max(w - 1, 1);
     const dz = (meta.axial_mm[1] - meta.axial_mm[0]) / Math.max(h - 1, 1);
     const lat = [meta.lateral_mm[0] - dx / 2, meta.lateral_mm[1] + dx / 2];
-    const ax = [meta.axial_mm[0] - dz / 2, meta.axial_mm[1] + dz / 2];
+    const full = [meta.axial_mm[0] - dz / 2, meta.axial_mm[1] + dz / 2];
+    // depth of view: the image is shown down to viewDepth (mm) only
+    const rows = Math.max(1, Math.min(h, Math.round((viewDepth - full[0]) / dz)));
+    const ax = [full[0], full[0] + rows * dz];
+    $("view-value").textContent = ax[1].toFixed(1);
     const availW = canvas.width - M.left - M.right, availH = canvas.height - M.top - M.bottom;
     const scale = Math.min(availW / (lat[1] - lat[0]), availH / (ax[1] - ax[0]));
     const W = scale * (lat[1] - lat[0]), H = scale * (ax[1] - ax[0]);
@@ -186,7 +202,7 @@
     ctx.fillStyle = "#111";
     ctx.fillRect(0, 0, canvas.width, canvas.height);
     ctx.imageSmoothingEnabled = true;
-    ctx.drawImage(off, M.left, M.top, W, H);
+    ctx.drawImage(off, 0, 0, w, rows, M.left, M.top, W, H);
     axes(layout);
     dbBar(layout, meta);
   }
@@ -292,6 +308,10 @@
     $("dr-value").textContent = $("dr").value;
     send({ type: "display", gain_db: Number($("gain").value), dynamic_range_db: Number($("dr").value) });
   }
+  $("view").addEventListener("input", (ev) => {
+    viewDepth = Number(ev.target.value) >= Number(ev.target.max) ? Infinity : Number(ev.target.value);
+    if (live.meta) draw(live.meta, live.pixels);
+  });
   $("gain").addEventListener("input", display);
   $("dr").addEventListener("input", display);
   $("freeze").addEventListener("click", () => send({ type: "freeze" }));
