@@ -65,9 +65,9 @@ and 202 with 1e-4, the same force to 1e-7 (docs/bench-hyperelastic.md)."""
 
 ROUNDED_EASY_ITERATIONS = 8
 """With a rounded face a load step grows after one of at most this many Newton iterations
-(its active-set rounds included; :func:`fem.solvers.newton.walk` uses 4 for plain Newton steps).
-Measured on the thesis scene, one 4.5 mm frame: 6 steps and 49 iterations instead of 8 and
-59, the same solution to 3e-12 mm (docs/bench-hyperelastic.md)."""
+(its active-set rounds included; :func:`fem.solvers.load_steps.walk` uses 4 for plain
+Newton steps). Measured on the thesis scene, one 4.5 mm frame: 6 steps and 49 iterations
+instead of 8 and 59, the same solution to 3e-12 mm (docs/bench-hyperelastic.md)."""
 
 QUADRATURE_DEGREE = 4
 """Quadrature degree of the energy with the sharp patch (the integrand is not polynomial;
