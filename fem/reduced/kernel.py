@@ -3,7 +3,7 @@
 One pass over the points, no temporaries: per point the lattice cell, its eight
 trilinear weights and the sum over the few snapshots the pose interpolation picked
 (:mod:`fem.reduced.response`). Compiled with ``cache=True`` (numba's cache:
-``__pycache__`` here, or ``NUMBA_CACHE_DIR``), like :mod:`phantoms.volume_kernels`.
+``__pycache__`` here, or ``NUMBA_CACHE_DIR``), like :mod:`phantoms.volume.kernels`.
 """
 
 from __future__ import annotations
