@@ -336,7 +336,8 @@ def density_study(scene: Scene, samples_per_cell, *, repeats: int = 1) -> list[d
     Returns
     -------
     list of dict
-        ``samples_per_cell``, ``scatterers``, ``snr``, ``seconds`` (scatterers +
+        ``samples_per_cell``, ``scatterers``, ``snr`` (NaN when the zone has no speckle
+        region, :func:`speckle_region`), ``seconds`` (scatterers +
         B-mode, median of ``repeats`` after one untimed run that builds the tile).
     """
     rows = []
@@ -348,8 +349,10 @@ def density_study(scene: Scene, samples_per_cell, *, repeats: int = 1) -> list[d
             frame = pipeline.simulate(s, deform=False, depth_mm=0.0)
             seconds.append(frame.timings_s["scatterers"] + frame.timings_s["bmode"])
         region = np.asarray(frame.image.envelope)[speckle_region(s, frame.image)]
+        # a zone filled by objects has no speckle region: no SNR (NaN, "-" in the table)
+        snr = metrics.envelope_snr(region) if region.size >= 2 else float("nan")
         rows.append({"samples_per_cell": int(n), "scatterers": len(frame.scatterers),
-                     "snr": metrics.envelope_snr(region), "seconds": float(np.median(seconds))})
+                     "snr": snr, "seconds": float(np.median(seconds))})
     return rows
 
 
@@ -412,7 +415,8 @@ def density_table(rows) -> str:
     """Markdown table of :func:`density_study` rows."""
     lines = ["| SamplesPerCell | scatterers | envelope SNR | scatterers + B-mode s |",
              "|---|---|---|---|"]
-    lines += [f"| {r['samples_per_cell']} | {r['scatterers']:,} | {r['snr']:.3f} | "
+    lines += [f"| {r['samples_per_cell']} | {r['scatterers']:,} | "
+              f"{'-' if np.isnan(r['snr']) else format(r['snr'], '.3f')} | "
               f"{r['seconds']:.3f} |" for r in rows]
     return "\n".join(lines)
 

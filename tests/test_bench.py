@@ -114,6 +114,22 @@ def test_density_study_reaches_rayleigh_speckle():
     assert sizes[1]["scatterers"] == pytest.approx(4 * sizes[0]["scatterers"], rel=0.05)
 
 
+
+def test_density_study_of_a_zone_without_speckle_region_has_no_snr():
+    # issue 25's matrix: a 4 x 4 mm zone over a 3 mm ball leaves no tissue 1 mm from the
+    # ball and the face (speckle_region empty): the study reports no SNR ("-") instead of
+    # stopping `sonofem bench` after its solves with "envelope needs at least 2 values"
+    data = json.loads((EXAMPLES / "thesis_inclusion.json").read_text())
+    data["Grid"]["Dimension"] = {"x": 10, "y": 6, "z": 10}
+    data["Grid"]["WeightingObject"] = {"Type": "Phantom", "Background": {"Value": 1}, "GeomObj": [
+        {"Type": "Sphere", "Position": {"x": 5, "y": 3, "z": 5}, "Size": 1.5, "Value": 5}]}
+    data["AcquisitionZone"]["Dimension"] = {"Width": 4, "Height": 1, "Depth": 4}
+    data["AcquisitionZone"]["Position"] = {"x": 5, "y": 6, "z": 5}
+    scene = ph.parse_scene(data)
+    rows = bench.density_study(scene, (4,))
+    assert np.isnan(rows[0]["snr"]) and rows[0]["scatterers"] > 0
+    assert "| 4 | " in bench.density_table(rows) and " | - | " in bench.density_table(rows)
+
 # -- model only what a scene requires --------------------------------------------------------
 
 def test_no_force_no_depth_never_meshes_or_solves(monkeypatch):
