@@ -58,7 +58,8 @@ class PodRoute:
         from scipy.interpolate import RBFInterpolator
 
         start = time.perf_counter()
-        X = response.nonlinear.reshape(len(response.nonlinear), -1).astype(np.float64)
+        n = response.nonlinear.shape[3]
+        X = np.moveaxis(response.nonlinear, 3, 0).reshape(n, -1).astype(np.float64)
         X = np.nan_to_num(X)
         gram = X @ X.T
         lam, vec = np.linalg.eigh(gram)
@@ -70,7 +71,8 @@ class PodRoute:
         s, d = np.meshgrid(response.slides_mm, response.depths_mm, indexing="ij")
         params = np.stack([s.ravel(), d.ravel()], 1)
         self.k = k
-        self.modes = np.ascontiguousarray(modes.reshape(k, *response.nonlinear.shape[1:]),
+        lattice = response.nonlinear.shape[:3]
+        self.modes = np.ascontiguousarray(np.moveaxis(modes.reshape(k, *lattice, 3), 0, 3),
                                           dtype=np.float32)
         self.q = RBFInterpolator(params, coeffs, kernel="thin_plate_spline")
         self.f = RBFInterpolator(params, response.force_n.reshape(-1, 1),
@@ -176,7 +178,7 @@ def main(argv=None):
           f"warm read {warm_s:.2f} s; validated bound {1e3 * response.error_bound_mm:.1f} um / "
           f"{100 * response.force_error_rel:.2f} %")
     pod = PodRoute(response, args.pod_tol)
-    print(f"route 1: {pod.k} POD modes of {len(response.nonlinear)} snapshots "
+    print(f"route 1: {pod.k} POD modes of {response.nonlinear.shape[3]} snapshots "
           f"({pod.seconds:.1f} s, {pod.modes.nbytes / 1e6:.0f} MB)")
 
     rng = np.random.default_rng(args.seed)

@@ -63,7 +63,7 @@ def test_kernel_is_exact_for_linear_fields():
     axes = [origin[a] + step[a] * np.arange(shape[a]) for a in range(3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
     A = rng.normal(size=(3, 3))
-    values = np.stack([grid @ A.T, 2 * grid @ A.T + 1.0]).astype(np.float32)
+    values = np.stack([grid @ A.T, 2 * grid @ A.T + 1.0], axis=3).astype(np.float32)
     pts = origin + (step * (np.array(shape) - 1)) * rng.random((200, 3))
     pts[0] = [10.0, 0.0, 0.0]
     out = np.empty_like(pts)

@@ -18,8 +18,11 @@ def blend(values, origin, inv_step, points, snaps, weights, out):
 
     Parameters
     ----------
-    values : (S, n0, n1, n2, 3) float32
-        Displacement snapshots (mm) on a uniform lattice (probe frame).
+    values : (n0, n1, n2, S, 3) float32
+        Displacement snapshots (mm) on a uniform lattice (probe frame), the snapshot axis
+        inside: a stencil's snapshots at one lattice node are neighbours in memory (16
+        snapshots of a cubic x cubic stencil: about 5 cache lines, not 16; measured 17 ->
+        11 ms CPU for 16 snapshots at 13,000 points, docs/bench-realtime.md).
     origin, inv_step : (3,) float64
         Lattice origin (mm) and 1 / spacing (1/mm) per axis.
     points : (N, 3) float64
@@ -31,7 +34,7 @@ def blend(values, origin, inv_step, points, snaps, weights, out):
     out : (N, 3) float64
         NaN for a point outside the lattice.
     """
-    n0, n1, n2 = values.shape[1], values.shape[2], values.shape[3]
+    n0, n1, n2 = values.shape[0], values.shape[1], values.shape[2]
     tol = 1e-9
     for p in range(points.shape[0]):
         u = (points[p, 0] - origin[0]) * inv_step[0]
@@ -59,9 +62,9 @@ def blend(values, origin, inv_step, points, snaps, weights, out):
                     i, j, k = i0 + di, j0 + dj, k0 + dk
                     for s in range(snaps.shape[0]):
                         cw = c * weights[s]
-                        a0 += cw * values[snaps[s], i, j, k, 0]
-                        a1 += cw * values[snaps[s], i, j, k, 1]
-                        a2 += cw * values[snaps[s], i, j, k, 2]
+                        a0 += cw * values[i, j, k, snaps[s], 0]
+                        a1 += cw * values[i, j, k, snaps[s], 1]
+                        a2 += cw * values[i, j, k, snaps[s], 2]
         out[p, 0] = a0
         out[p, 1] = a1
         out[p, 2] = a2

@@ -179,9 +179,10 @@ class ReducedResponse:
         World axis of the slide (0 = x, 2 = z).
     origin_mm, step_mm : (3,) ndarray
         Lattice of probe-frame offsets ``(x - c_x, y, z - c_z)``: first node and spacing, mm.
-    nonlinear : (S * D, n0, n1, n2, 3) float32
-        ``u`` of the neo-Hookean snapshots, mm (row ``i * D + j``).
-    linear_unit : (S, n0, n1, n2, 3) float32
+    nonlinear : (n0, n1, n2, S * D, 3) float32
+        ``u`` of the neo-Hookean snapshots, mm (snapshot ``i * D + j``; the snapshot axis
+        inside, for :func:`fem.reduced.kernel.blend`).
+    linear_unit : (n0, n1, n2, S, 3) float32
         Linear displacement per mm of depth at each slide (``auto``'s shallow frames).
     force_n : (S, D) ndarray
         Neo-Hookean push forces, N.
@@ -336,9 +337,9 @@ class ReducedResponse:
     def validate_shapes(self) -> None:
         """Raise ValueError unless the arrays fit together (a foreign or damaged entry)."""
         S, D = len(self.slides_mm), len(self.depths_mm)
-        lattice = self.nonlinear.shape[1:]
-        ok = (self.nonlinear.shape[0] == S * D and len(lattice) == 4 and lattice[3] == 3
-              and self.linear_unit.shape == (S, *lattice) and self.force_n.shape == (S, D)
+        lattice = self.nonlinear.shape[:3]
+        ok = (self.nonlinear.ndim == 5 and self.nonlinear.shape[3:] == (S * D, 3)
+              and self.linear_unit.shape == (*lattice, S, 3) and self.force_n.shape == (S, D)
               and self.max_abs_mm.shape == (S * D, 3) and self.switch_depth_mm.shape == (S,)
               and self.stiffness_n_per_mm.shape == (S,) and self.step_mm.shape == (3,)
               and self.origin_mm.shape == (3,) and all(o in ORDERS for o in self.order)

@@ -31,7 +31,7 @@ from fem.reduced.response import ReducedResponse
 from phantoms.errors import SceneError
 from phantoms.scene import Scene
 
-FORMAT = "reduced-1"
+FORMAT = "reduced-2"
 """Bumped when the stored arrays change meaning."""
 
 DEFAULT_BUDGET = {"seconds": 600.0, "bytes": 1 << 30}
@@ -273,8 +273,8 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
     origin, step, shape = lattice_box(scene, depths[-1], margin, spacing_mm)
     points = lattice_points(origin, step, shape)
     S, D = len(slides), len(depths)
-    nonlinear = np.zeros((S * D, *shape, 3), np.float32)
-    linear_unit = np.zeros((S, *shape, 3), np.float32)
+    nonlinear = np.zeros((*shape, S * D, 3), np.float32)  # snapshot axis inside (kernel)
+    linear_unit = np.zeros((*shape, S, 3), np.float32)
     force = np.zeros((S, D))
     stiffness = np.zeros(S)
     switch = np.zeros(S)
@@ -286,17 +286,17 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
             t0 -= t_first
         else:
             unit, path, _ = _path(scene_at(scene, c), depths[1:], comm)
-        linear_unit[i] = _sample(unit, points, c).reshape(*shape, 3)
+        linear_unit[..., i, :] = _sample(unit, points, c).reshape(*shape, 3)
         stiffness[i] = unit.reaction_force_n
         switch[i] = _switch_depth(scene, unit, depths[-1])
         for j, d in enumerate(path, start=1):
-            nonlinear[i * D + j] = _sample(d, points, c).reshape(*shape, 3)
+            nonlinear[..., i * D + j, :] = _sample(d, points, c).reshape(*shape, 3)
             force[i, j] = d.reaction_force_n
         say(f"reduced response: training path {i + 1}/{S} (slide {s:+.3g} mm): "
             f"{time.perf_counter() - t0:.1f} s")
     with np.errstate(invalid="ignore"):
-        max_abs = np.nan_to_num(np.nanmax(np.abs(nonlinear.reshape(S * D, -1, 3)), axis=1))
-        max_lin = np.nan_to_num(np.nanmax(np.abs(linear_unit.reshape(S, -1, 3)), axis=1))
+        max_abs = np.nan_to_num(np.nanmax(np.abs(nonlinear.reshape(-1, S * D, 3)), axis=0))
+        max_lin = np.nan_to_num(np.nanmax(np.abs(linear_unit.reshape(-1, S, 3)), axis=0))
     if np.any(max_abs > margin + 1e-9):
         raise SceneError(f"a training snapshot moves {max_abs.max(axis=0).round(3).tolist()} mm, "
                          f"beyond the lattice margin {margin.round(3).tolist()} mm",
@@ -331,7 +331,7 @@ def validation_errors(scene: Scene, response: ReducedResponse, *, comm=MPI.COMM_
     rule at the midpoint slides and depths.
     """
     rng = np.random.default_rng(rng_seed)
-    shape = np.array(response.nonlinear.shape[1:4])
+    shape = np.array(response.nonlinear.shape[:3])
     lo = response.origin_mm
     hi = lo + response.step_mm * (shape - 1)
     pts = lo + (hi - lo) * rng.random((VALIDATION_POINTS, 3))
