@@ -462,8 +462,8 @@ async def serve(scene, plan: LivePlan, *, host: str = "127.0.0.1", port: int = 8
         await asyncio.Event().wait()  # until cancelled
     finally:
         renderer.cancel()
-        for ws in list(state.clients):
-            await ws.close()
+        await asyncio.gather(*(ws.close() for ws in list(state.clients)),
+                             return_exceptions=True)  # every tab at once, 0.5 s at most
         await runner.cleanup()
         state.pool.shutdown(wait=False)
 
