@@ -191,9 +191,17 @@ class LiveProbe:
 
     def limits(self) -> dict:
         """The pose ranges for the page's controls."""
+        zone = self.scene.zone
+        lateral = np.asarray(zone.lateral_direction, float)
         return {"slide_mm": [float(self.plan.slide_mm[0]), float(self.plan.slide_mm[-1])],
                 "step_mm": self.plan.step_mm, "max_depth_mm": self.plan.max_depth_mm,
-                "unsupported": UNSUPPORTED, "turn_deg": turn_deg(self.scene)}
+                "unsupported": UNSUPPORTED, "turn_deg": turn_deg(self.scene),
+                # the top view: block (x, z), the path's centres, the zone's footprint
+                "block_xz_mm": [float(self.scene.grid.dimension_mm[0]),
+                                float(self.scene.grid.dimension_mm[2])],
+                "path_xz_mm": [[float(x), float(z)] for x, z in self.centres],
+                "zone_mm": [float(zone.width_mm), float(zone.height_mm)],
+                "lateral_xz": [float(lateral[0]), float(lateral[2])]}
 
 
 def display_pixels(bmode_db: np.ndarray, gain_db: float, dynamic_range_db: float) -> np.ndarray:

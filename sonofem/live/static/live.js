@@ -153,6 +153,30 @@
       }
     }
     readouts(meta);
+    topView(meta);
+  }
+
+  // top view (x right, z down): the block, the path's footprint centres, the probe
+  function topView(meta) {
+    if (!limits || !limits.block_xz_mm) return;
+    const c = $("map"), g = c.getContext("2d"), pad = 4;
+    const [bx, bz] = limits.block_xz_mm;
+    const top = 28;  // room for the caption
+    const s = Math.min((c.width - 2 * pad) / bx, (c.height - top - pad) / bz);
+    const X = (x) => pad + x * s, Z = (z) => top + z * s;
+    g.clearRect(0, 0, c.width, c.height);
+    g.strokeStyle = "#888"; g.strokeRect(X(0), Z(0), bx * s, bz * s);
+    g.fillStyle = "#888"; g.font = "10px system-ui, sans-serif";
+    g.fillText("top view", pad, 10);
+    g.fillText(`${bx} x ${bz} mm`, pad, 22);
+    const path = limits.path_xz_mm;
+    g.strokeStyle = "#5fa8d3"; g.beginPath();
+    g.moveTo(X(path[0][0]), Z(path[0][1]));
+    g.lineTo(X(path[path.length - 1][0]), Z(path[path.length - 1][1])); g.stroke();
+    const [w, e] = limits.zone_mm, [lx, lz] = limits.lateral_xz, [cx, cz] = meta.centre_xz_mm;
+    g.save(); g.translate(X(cx), Z(cz)); g.rotate(Math.atan2(lz, lx));
+    g.fillStyle = "rgba(255, 210, 127, 0.85)"; g.fillRect(-w * s / 2, -e * s / 2, w * s, Math.max(e * s, 2));
+    g.restore();
   }
 
   function readouts(meta) {
