@@ -34,20 +34,20 @@ signal.signal(signal.SIGTERM, signal.SIG_DFL)
 wake, stage, pending = int(sys.argv[1]), "", b""
 while True:
     ready = select.select([0, wake], [], [])[0]
-    if wake in ready:  # first: the stage the signal arrived in
-        signals = os.read(wake, 512)
-        if signal.SIGINT in signals and stage:
-            os.write(2, ("sonofem: interrupt: stops after " + stage
-                         + "; no output is written\n").encode())
-            stage = ""
-    if 0 in ready:
-        data = os.read(0, 65536)
+    if 0 in ready:  # first: a stage announced just before the signal (its end cannot be
+        data = os.read(0, 65536)  # here yet: the main thread is still inside the call)
         if not data:
             break
         lines = (pending + data).split(b"\n")
         pending = lines.pop()
         if lines:
             stage = lines[-1].decode(errors="replace")
+    if wake in ready:
+        signals = os.read(wake, 512)
+        if signal.SIGINT in signals and stage:
+            os.write(2, ("sonofem: interrupt: stops after " + stage
+                         + "; no output is written\n").encode())
+            stage = ""
 """
 
 _state = {"process": None, "wake": None, "depth": 0}

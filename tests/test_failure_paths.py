@@ -336,27 +336,30 @@ def test_sigint_during_the_newton_solve_exits_within_2_s(tmp_path):
 
 
 _BLOCKED_CALL = r"""
+import time
 import numpy as np
 from phantoms import interrupt
 assert interrupt.start()
-values = np.random.default_rng(0).random(20_000_000)  # 160 MB
-print("ready", flush=True)
+a = np.random.default_rng(0).random((4000, 4000))
 try:
     with interrupt.uninterruptible("the test's long call", 3.0):
-        np.sort(values, kind="heapsort")  # one C call (seconds), as a factorisation is
+        print("ready", flush=True)  # announced: the signal comes after this
+        a @ a  # one BLAS product, 128 GFLOP (no signal check, unlike numpy's sorts)
     print("not interrupted", flush=True)
 except KeyboardInterrupt:
-    print("KeyboardInterrupt after the call", flush=True)
+    print(f"KeyboardInterrupt after the call, which returned at {time.monotonic()!r}",
+          flush=True)
 finally:
     interrupt.stop()
 """
 
 
 def test_sigint_inside_an_uninterruptible_call_is_said_at_once(tmp_path):
-    """During one long C call in the main thread (a heap sort of 2e7 numbers, seconds,
+    """During one long C call in the main thread (a 4000 x 4000 BLAS product: seconds,
     standing for a factorisation) Python's handler cannot run: the watchdog prints the one
-    line at once (within 1 s of the signal, before the call returns) and the interrupt is
-    raised when the call returns."""
+    line at once (within 1 s of the signal, and before the call returned: both times on the
+    system's monotonic clock) and the interrupt is raised when the call returns."""
+    import re
     import signal
     import subprocess
     import sys
@@ -369,21 +372,22 @@ def test_sigint_inside_an_uninterruptible_call_is_said_at_once(tmp_path):
                             preexec_fn=_default_sigint)
     try:
         assert proc.stdout.readline().strip() == "ready"
-        time.sleep(0.2)  # inside the call
+        time.sleep(0.2)  # inside the product
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)
         said = proc.stderr.readline()
-        said_after = time.monotonic() - sent
-        out, err = proc.communicate(timeout=30)
-        ended_after = time.monotonic() - sent
+        said_at = time.monotonic()
+        out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     assert said == ("sonofem: interrupt: stops after the test's long call (expected about "
                     "3 s); no output is written\n")
-    assert said_after < 1.0 < ended_after  # said during the call, raised after it
-    assert out.strip() == "KeyboardInterrupt after the call" and err == ""
+    returned = re.fullmatch(r"KeyboardInterrupt after the call, which returned at (\S+)\n",
+                            out)
+    assert returned is not None and err == "", (out, err)
+    assert said_at - sent < 1.0 and said_at < float(returned.group(1))
 
 
 def _raise_sigint_after(module, name, monkeypatch):
