@@ -75,8 +75,11 @@ def start() -> bool:
     return True
 
 
-def stop() -> None:
-    """End the watchdog (closes its pipe; the helper exits) and restore the wakeup fd."""
+def stop(wait: bool = True) -> None:
+    """End the watchdog (closes its pipe; the helper exits) and restore the wakeup fd.
+
+    ``wait=False`` (an interrupted command about to exit) does not wait for the helper.
+    """
     process = _state["process"]
     if process is None:
         return
@@ -86,8 +89,9 @@ def stop() -> None:
         os.close(_state["wake"])
     with contextlib.suppress(OSError):
         process.stdin.close()
-    with contextlib.suppress(subprocess.TimeoutExpired):
-        process.wait(timeout=1.0)
+    if wait:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            process.wait(timeout=1.0)
     _state.update(process=None, wake=None, depth=0)
 
 

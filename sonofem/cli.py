@@ -472,7 +472,7 @@ def main(argv=None) -> int:
             return EXIT_INTERRUPTED
         finally:
             if watchdog:
-                interrupt.stop()
+                interrupt.stop(wait=not interrupted)
             _report_warnings(caught)
             if interrupted and from_console:
                 # the outputs are cleaned up already; PETSc's, MPI's and the interpreter's
