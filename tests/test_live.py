@@ -418,3 +418,24 @@ def test_live_ctrl_c_stops_the_server_cleanly(live):
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     assert err.strip().splitlines()[-1].startswith("sonofem live: stopped (")
+
+
+def test_live_display_range_wider_than_the_scene_shows_more():
+    # the live view's dynamic range knob re-maps the display envelope (imaging.Image.bmode):
+    # at 80 dB every pixel between -79 and -51 dB (20 log10 A / A_max), black at the scene's
+    # 50 dB, takes a grey level; at the scene's own range the pixels are those of bmode_db
+    from imaging import bmode as bm
+    from sonofem.live.simulator import display_pixels
+
+    rng = np.random.default_rng(3)
+    env = rng.rayleigh(size=(60, 40)) * np.logspace(0, -4, 60)[:, None]  # 80 dB fall-off
+    level = 20 * np.log10(env / env.max())
+    between = (level > -79) & (level < -51)
+    db50 = bm.remap_bmode(env, float(env.max()), dynamic_range_db=50.0)
+    db80 = bm.remap_bmode(env, float(env.max()), dynamic_range_db=80.0)
+    assert between.mean() > 0.2
+    assert np.all(display_pixels(db50, 0.0, 50.0)[between] == 0)
+    assert np.all(display_pixels(db80, 0.0, 80.0)[between] > 0)
+    scene_range = bm.log_compress(env, float(env.max()), 50.0)
+    np.testing.assert_array_equal(display_pixels(db50, 0.0, 50.0),
+                                  display_pixels(scene_range, 0.0, 50.0))

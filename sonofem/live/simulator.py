@@ -170,7 +170,10 @@ class LiveProbe:
 
     def _display(self, frame, pose: Pose, frame_s: float) -> Rendered:
         start = time.perf_counter()
-        pixels = display_pixels(frame.image.bmode_db, self.gain_db, self.dynamic_range_db)
+        # re-mapped from the display envelope, not from bmode_db (clipped at the scene's
+        # range): a wider range than the scene's shows what lies below it
+        pixels = display_pixels(frame.image.bmode(self.gain_db, self.dynamic_range_db), 0.0,
+                                self.dynamic_range_db)
         img = frame.image
         timings = {k: 1e3 * v for k, v in frame.timings_s.items()}
         timings["frame"] = 1e3 * frame_s
