@@ -1,6 +1,6 @@
 """Writing an elastography sequence: ``sequence.h5``, strain PNGs and a B-mode/strain GIF.
 
-Every file goes through :func:`sonofem.output.atomic_path` (the CLI writes them into
+Every file goes through :func:`phantoms.atomic.atomic_path` (the CLI writes them into
 a staging folder renamed into place), so no half-written file has a final name.
 """
 
