@@ -78,7 +78,8 @@ def start() -> bool:
 def stop(wait: bool = True) -> None:
     """End the watchdog (closes its pipe; the helper exits) and restore the wakeup fd.
 
-    ``wait=False`` (an interrupted command about to exit) does not wait for the helper.
+    ``wait=False`` (an interrupted command about to exit) kills the helper instead of
+    waiting for it to notice the closed pipe.
     """
     process = _state["process"]
     if process is None:
@@ -89,9 +90,11 @@ def stop(wait: bool = True) -> None:
         os.close(_state["wake"])
     with contextlib.suppress(OSError):
         process.stdin.close()
-    if wait:
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            process.wait(timeout=1.0)
+    if not wait:
+        with contextlib.suppress(OSError):
+            process.kill()
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        process.wait(timeout=1.0)
     _state.update(process=None, wake=None, depth=0)
 
 

@@ -332,6 +332,7 @@ def test_sigint_during_the_newton_solve_exits_within_2_s(tmp_path):
     assert proc.returncode == 130, "".join(lines) + rest
     assert elapsed < 2.0, f"exit {elapsed:.2f} s after SIGINT: {rest}"
     assert len(_interrupted_lines(rest)) == 1 and "Traceback" not in rest
+    assert "warning" not in rest  # e.g. Popen's "subprocess ... is still running"
     assert not out.exists() and _left_over(tmp_path) == ["scene.json"]
 
 
