@@ -278,9 +278,14 @@ def _cmd_scatterers(args) -> int:
 
 def _cmd_bench(args) -> int:
     from sonofem import bench
+    from sonofem.output import staged_directory
 
     scene = _scene(args)
-    text, _ = bench.run(scene, args.output, quick=args.quick, repeats=args.repeats)
+    _refuse_existing(args.output, args.overwrite)
+    # written into a staging folder renamed into place, as run and sweep: a failed or
+    # interrupted study leaves no half-written folder
+    with staged_directory(args.output, force=args.overwrite) as stage:
+        text, _ = bench.run(scene, stage, quick=args.quick, repeats=args.repeats)
     print(text, end="")
     print(Path(args.output) / "pareto.png")
     return 0
@@ -387,6 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="bench", help="output folder (pareto.png, bench.md)")
     p.add_argument("--quick", action="store_true", help="short version: fast mesh only")
     p.add_argument("--repeats", type=int, default=1, help="timed repeats per configuration")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--lenient", action="store_true", help=lenient_help)
     p.set_defaults(func=_cmd_bench)
 

@@ -81,6 +81,20 @@ def test_cli_bench_needs_an_indentation(tmp_path, capsys):
     scene.write_text(json.dumps(data))
     assert cli.main(["bench", str(scene), "-o", str(tmp_path / "b"), "--quick"]) == 2
     assert "Indentation: the benchmark needs a scene with an Indentation" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [scene]  # refused: no output folder, no staging left
+
+
+def test_cli_bench_keeps_an_existing_folder_unless_overwrite(tmp_path, capsys):
+    # as run and sweep (README: an existing OUTDIR is refused unless --overwrite): before,
+    # bench wrote its files into any existing folder as it went
+    out = tmp_path / "b"
+    out.mkdir()
+    (out / "mine.txt").write_text("keep")
+    scene = str(EXAMPLES / "thesis_homogeneous.json")
+    assert cli.main(["bench", scene, "-o", str(out), "--quick"]) == 2
+    assert f"-o: {out} exists: choose another -o folder or pass --overwrite" in \
+        capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["b"] and (out / "mine.txt").exists()
 
 
 def test_pareto_front_and_ncc():
