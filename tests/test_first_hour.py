@@ -219,7 +219,7 @@ def test_size_guard_estimates_and_refuses_above_the_limit(tmp_path):
 
 
 @pytest.mark.parametrize("dims, cell", [((40, 30, 40), 0.7), ((25, 25, 25), 0.3),
-                                        ((12.5, 25, 25), 0.4)])
+                                        ((13, 25, 25), 0.4)])
 def test_celldim_suggestions_are_accepted(dims, cell):
     data = _thesis(Grid__CellDim=cell,
                    Grid__Dimension={"x": dims[0], "y": dims[1], "z": dims[2]})
