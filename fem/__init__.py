@@ -23,7 +23,9 @@ The code is in parts; a module imports only from its own part and the parts befo
 8. ``realtime/``: the precomputed (condensed) probe response of sliding probes, its cache;
 9. ``hyperelastic/``: the neo-Hookean model, its mixed Taylor-Hood form, force sweeps;
 10. ``models.py`` (the neo-Hookean builder, ``auto``'s runtime check), ``api.py`` (a scene's
-    plan run: :func:`solve`) and this file.
+    plan run: :func:`solve`) and this file;
+11. ``reduced/``: the precomputed neo-Hookean probe response of a sliding, pressing probe
+    (snapshots over slide x depth, interpolated online), its cache.
 
 Each subpackage's ``__init__.py`` lists its modules.
 """

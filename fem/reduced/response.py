@@ -20,7 +20,7 @@ is not enough). A global POD basis with RBF-interpolated coefficients was
 measured against it (docs/bench-realtime.md, ``benchmarks/bench_reduced.py``).
 
 ``FEM.Model "auto"`` is honoured per frame as the full frame does
-(:func:`fem.models.solve_depths`): below the depth where the linear solution's
+(:func:`fem.api.solve`): below the depth where the linear solution's
 compression passes :data:`fem.models.AUTO_MAX_COMPRESSION` at that slide, the frame
 is the linear one (sharp prescribed patch), from linear unit snapshots at the
 same slides, scaled by the depth.
