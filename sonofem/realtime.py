@@ -13,6 +13,7 @@ overlapping zones has the same identity and amplitude in both.
 
 from __future__ import annotations
 
+import pickle
 import time
 import weakref
 from dataclasses import replace
@@ -461,9 +462,23 @@ def _rank_zero_first(comm, build):
         except Exception as exc:  # noqa: BLE001 - every rank raises below
             error = exc
     failed = comm.allgather(error is not None)
-    if error is not None:
-        raise error
     if any(failed):
-        raise RuntimeError(f"MPI rank {failed.index(True)} could not build the probe response "
+        # every rank raises the failing rank's own error (a SceneError: one line from rank
+        # 0, exit 2 on every rank, no traceback on the others); a RuntimeError where it
+        # cannot be sent (it does not pickle)
+        root = failed.index(True)
+        payload = None
+        if comm.rank == root:
+            try:
+                pickle.dumps(error)
+                payload = error
+            except Exception:  # noqa: BLE001 - an exception that does not pickle
+                payload = None
+        payload = comm.bcast(payload, root=root)
+        if error is not None:
+            raise error
+        if isinstance(payload, Exception):
+            raise payload
+        raise RuntimeError(f"MPI rank {root} could not build the probe response "
                            "(its error is printed above)")
     return result

@@ -64,6 +64,7 @@ from fem.linear.model import FEM, check_depth, displacement_form, lame_parameter
 from fem.mesh.probe_face import penetration_mm, touch_offset_mm
 from fem.mesh.volume import Volume
 from fem.solvers.anderson import AndersonMixer
+from fem.solvers.limits import check_direct_size
 from phantoms.errors import SceneError
 
 PENETRATION_TOL_MM = 1e-6
@@ -560,9 +561,16 @@ def build(scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD, patch=None,
         coarse = replace(settings, preset=ROUNDED_FACE_PRESETS[settings.preset])
         sizes, margin = presets.resolve(coarse).sizes, 0.0
     axes = contact_axes(scene.grid, scene.phantom, probe.reference(), sizes, symmetry, margin)
+    element = settings.element or "P2"
+    check_direct_size(  # before the mesh (issue 25: 1.93M dofs, then MUMPS INFOG(1) -13)
+        axes, element, f"the contact mesh of FEM.Preset {settings.preset!r}"
+        + (f" (a contact band of {sizes.h_min_mm:g} mm elements under the {radius:g} mm "
+           "rounded face)" if margin > 0 else ""),
+        'use FEM.Preset "balanced" (the contact mesh without a band: 0.10 % in force and 19 '
+        'um from the finest banded mesh, docs/bench-poses.md) or a larger FEM.Resolution',
+        system="the contact model's stiffness", error=lambda m: SceneError(m, "FEM.Preset"))
     volume = Volume(scene.grid, scene.phantom, probe, sizes, symmetry=symmetry,
                     axes_mm=axes, comm=comm)
     del MAX_TILT_DEG
-    element = settings.element or "P2"
     return ContactFEM(volume, edge_radius_mm=radius, element=element,
                       patch=patch or "contact", gap=gap, contact=r.contact)

@@ -30,6 +30,7 @@ from petsc4py import PETSc
 
 from fem import compat
 from fem.evaluation.deformation import FemSolverError
+from fem.solvers import mumps_errors
 from fem.solvers.ksp import MUMPS_CHOLESKY, clear_options, make_ksp
 
 SPRING_FACTOR = 1e5
@@ -142,8 +143,10 @@ class ActiveSetSolver:
         self._b.assemble()
         self._ksp.solve(self._b, self._x)
         if self._ksp.getConvergedReason() < 0:
-            raise FemSolverError("contact model: the MUMPS solve failed (KSP reason "
-                                 f"{self._ksp.getConvergedReason()})")
+            codes = mumps_errors.infog(self._ksp)  # a factorisation that failed: why
+            oom = codes and mumps_errors.out_of_memory_message(*codes, self.A.getSize()[0], "P2")
+            raise FemSolverError(oom or "contact model: the MUMPS solve failed (KSP reason "
+                                 f"{self._ksp.getConvergedReason()}, INFOG(1..2) {codes})")
         self.u.x.array[: 3 * self.n_owned] = self._x.array_r
         self.u.x.scatter_forward()
         self.solves += 1

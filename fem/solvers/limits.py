@@ -34,20 +34,35 @@ def tensor_mesh_dofs(axes_mm, element: str) -> int:
     return {"P1": 3 * vertices, "P2": 3 * p2_nodes, "TH": 3 * p2_nodes + vertices}[element]
 
 
-def check_direct_size(axes_mm, element: str, what: str, hint: str) -> int:
+def check_direct_size(axes_mm, element: str, what: str, hint: str,
+                      system: str = "the neo-Hookean tangent", error=FemSolverError) -> int:
     """Refuse (before the mesh) a system beyond :data:`MAX_DIRECT_DOFS`; returns its dofs.
+
+    Parameters
+    ----------
+    axes_mm : sequence of 3 arrays
+        The tensor mesh's node axes, mm.
+    element : str
+        ``P1``, ``P2`` or ``TH``.
+    what, hint : str
+        What makes the mesh that fine, and what to do instead.
+    system : str
+        What is factorised (the neo-Hookean tangent, the contact model's stiffness).
+    error : callable
+        The exception built from the message (``FemSolverError``, or a ``SceneError``
+        factory naming the field).
 
     Raises
     ------
-    FemSolverError
-        Naming the dofs, the limit, what makes the mesh that fine (``what``) and ``hint``.
+    FemSolverError (or ``error``'s type)
+        Naming the dofs, the limit, ``what`` and ``hint``.
     """
     dofs = tensor_mesh_dofs(axes_mm, element)
     if dofs > MAX_DIRECT_DOFS:
         gib = 8 * 2**31 / 2**30
-        raise FemSolverError(
+        raise error(
             f"{what}: {dofs:,} {element} dofs, more than the {MAX_DIRECT_DOFS:,} a direct "
-            f"factorisation of the neo-Hookean tangent takes (measured at 1,940,715 dofs: "
-            f"CHOLMOD's factor over 2^31 entries, >= {gib:.0f} GiB, and MUMPS out of reach "
-            f"of a 23 GB machine); {hint}")
+            f"factorisation of {system} takes (measured at 1.9 million dofs: CHOLMOD's "
+            f"factor over 2^31 entries, >= {gib:.0f} GiB, and MUMPS out of memory on a 23 GB "
+            f"machine); {hint}")
     return dofs
