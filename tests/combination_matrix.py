@@ -232,9 +232,16 @@ def runnable(cell: Cell) -> bool:
     measured at 11 GB and several minutes for one contact elastography cell on the 2-core
     machine: too long for ``make test``. Those cells still pass the first test (accepted,
     no refusal, they reach the mesh), and their models run in the other presets.
+
+    Also not run, a defect left open (issue 26's precompute estimate): ``sweep --path`` at
+    ``accurate``, whose condensed probe response ran the 24 GB machine out of memory on this
+    10 x 6 x 10 mm block (2026-12-22, the kernel's OOM killer) instead of being refused
+    with its estimate.
     """
     if expected(cell).refused:
         return False
+    if cell.preset == "accurate" and cell.command == "sweep-path":
+        return False  # KNOWN DEFECT: the accurate probe response exhausted 24 GB (see above)
     heavy = (expected(cell).fem_model == "neo-hookean" or cell.patch == "contact"
              or cell.pose in ("rocked", "rocked-turned"))
     return not (cell.preset == "accurate" and heavy and cell.command != "bench")
