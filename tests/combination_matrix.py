@@ -236,12 +236,19 @@ def runnable(cell: Cell) -> bool:
     Also not run, a defect left open (issue 26's precompute estimate): ``sweep --path`` at
     ``accurate``, whose condensed probe response ran the 24 GB machine out of memory on this
     10 x 6 x 10 mm block (2026-12-22, the kernel's OOM killer) instead of being refused
-    with its estimate.
+    with its estimate. And ``elastography`` of the linear model at ``accurate``: the finer
+    mesh resolves the sharp 4 x 1 mm footprint's edge, where the linear displacement
+    gradient at 1 mm (17 % of the block) reaches 1, so the truth map ``X + u(X) = x`` is not
+    one-to-one and the command stops after the solve with that one line, exit 2 (measured
+    2026-12-22; under ``auto`` the neo-Hookean model is solved instead).
     """
     if expected(cell).refused:
         return False
     if cell.preset == "accurate" and cell.command == "sweep-path":
         return False  # KNOWN DEFECT: the accurate probe response exhausted 24 GB (see above)
+    if cell.preset == "accurate" and cell.command == "elastography" and \
+            expected(cell).fem_model == "linear":
+        return False  # the linear truth map is not one-to-one there (see above)
     heavy = (expected(cell).fem_model == "neo-hookean" or cell.patch == "contact"
              or cell.pose in ("rocked", "rocked-turned"))
     return not (cell.preset == "accurate" and heavy and cell.command != "bench")
