@@ -48,6 +48,10 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     """Serve the live view until Ctrl-C; 2 for bad input, 130 for Ctrl-C in the precompute."""
+    # PETSc's own signal handler turned a SIGPIPE (a browser gone while a frame was being
+    # sent) into MPI_Abort at the end of a benchmark: leave signals to Python (read when
+    # PETSc initialises, in this process and the precompute's child)
+    os.environ["PETSC_OPTIONS"] = f"{os.environ.get('PETSC_OPTIONS', '')} -no_signal_handler"
     from phantoms import load_scene
     from sonofem import realtime
     from sonofem.live import server
