@@ -298,6 +298,32 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
                                        points=frame_table(scene, response))
         deformation = PatchDeformation(unit, float(depth_mm))
     timings["deformation"] = time.perf_counter() - start
+    force = (0.0 if float(depth_mm) == 0 else None) if deformation is None \
+        else float(deformation.reaction_force_n)
+    return image_frame(scene, zone, deformation, depth_mm, force, timings)
+
+
+def image_frame(scene: Scene, zone, deformation, depth_mm: float, force_n, timings) -> Frame:
+    """Thesis steps 2-5 of a real-time frame: scatterers of the moved zone, B-mode.
+
+    Parameters
+    ----------
+    scene : Scene
+    zone : phantoms.AcquisitionZone
+        The zone at the probe's position (:func:`zone_at`).
+    deformation : object or None
+        ``displacement_at`` and ``max_abs_displacement_mm``; None: undeformed tissue.
+    depth_mm : float
+        Indentation, mm.
+    force_n : float or None
+        The frame's force, N.
+    timings : dict
+        Stage times so far (s); ``scatterers`` and ``bmode`` are added.
+
+    Returns
+    -------
+    sonofem.pipeline.Frame
+    """
     start = time.perf_counter()
     weight = scene.phantom.weight
     if deformation is not None:
@@ -316,8 +342,7 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
     return Frame(
         scene=replace(scene, zone=zone),
         depth_mm=float(depth_mm),
-        force_n=(0.0 if float(depth_mm) == 0 else None) if deformation is None
-        else float(deformation.reaction_force_n),
+        force_n=force_n,
         zone=zone_def,
         scatterers=scat,
         probe_positions_mm=probe,

@@ -11,12 +11,9 @@ full frame's ``FEM.Model`` rule to pick it or the exact condensed linear respons
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 
-import imaging
-import scatterers
 from phantoms import Scene
 from sonofem.pipeline import Frame
 
@@ -46,39 +43,17 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float) -> Frame:
     phantoms.SceneError
         A pose outside the trained range (never extrapolated).
     """
-    from sonofem.realtime import zone_at
+    from sonofem.realtime import image_frame, zone_at
 
     timings = {}
     start = time.perf_counter()
     zone = zone_at(scene, centre_xz_mm)
     deformation = response.deformation(centre_xz_mm, float(depth_mm))
     timings["deformation"] = time.perf_counter() - start
-    start = time.perf_counter()
-    weight = scene.phantom.weight
     if deformation.depth_mm > 0:
-        scat, zone_def = scatterers.deformed_frame(
-            scene.grid, zone, deformation.displacement_at,
-            deformation.max_abs_displacement_mm, weight=weight)
-    else:
-        scat, zone_def = scatterers.extract(scene.grid, zone, weight=weight), zone
-    probe = scat.in_probe_frame(zone_def)
-    timings["scatterers"] = time.perf_counter() - start
-    start = time.perf_counter()
-    image = imaging.simulate_bmode(probe, scat.amplitudes, width_mm=zone.width_mm,
-                                   depth_mm=zone.depth_mm, settings=scene.imaging)
-    timings["bmode"] = time.perf_counter() - start
-    moved = deformation.depth_mm > 0
-    return Frame(
-        scene=replace(scene, zone=zone),
-        depth_mm=float(depth_mm),
-        force_n=float(deformation.reaction_force_n) if moved else 0.0,
-        zone=zone_def,
-        scatterers=scat,
-        probe_positions_mm=probe,
-        image=image,
-        deformation=deformation if moved else None,
-        timings_s=timings,
-    )
+        return image_frame(scene, zone, deformation, depth_mm,
+                           float(deformation.reaction_force_n), timings)
+    return image_frame(scene, zone, None, depth_mm, 0.0, timings)
 
 
 def wants_nonlinear(scene: Scene, max_depth_mm: float) -> bool:
