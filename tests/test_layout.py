@@ -206,8 +206,6 @@ def import_cycles(graph):
 
 
 IMPORT_CYCLES_LEFT = [
-    ["imaging.bmode", "imaging.psf", "imaging.tgc"],  # issue 30's TGC (function-level imports)
-    ["sonofem.cli", "sonofem.live.command"],  # issue 27's live command
     ["sonofem.realtime", "sonofem.realtime_reduced"],  # issue 26's reduced response
 ]
 """Issue 24's remainder: the cycles of 2026-12-22 (each to be broken); none may be added."""
@@ -215,7 +213,9 @@ IMPORT_CYCLES_LEFT = [
 
 def test_no_import_cycle():
     # imports among the library's modules (function-level ones too) form no cycle
-    assert [c for c in import_cycles(import_graph(ROOT)) if c not in IMPORT_CYCLES_LEFT] == []
+    cycles = import_cycles(import_graph(ROOT))
+    assert [c for c in cycles if c not in IMPORT_CYCLES_LEFT] == []
+    assert [c for c in IMPORT_CYCLES_LEFT if c not in cycles] == []  # a broken one leaves the list
 
 
 def test_cycle_check_sees_a_cycle():
@@ -248,7 +248,9 @@ PRIVATE_IMPORTS_LEFT = {
 
 
 def test_no_private_name_imported_from_another_module():
-    assert set(private_imports(ROOT)) <= PRIVATE_IMPORTS_LEFT
+    found = set(private_imports(ROOT))
+    assert found <= PRIVATE_IMPORTS_LEFT, sorted(found - PRIVATE_IMPORTS_LEFT)
+    assert PRIVATE_IMPORTS_LEFT <= found, sorted(PRIVATE_IMPORTS_LEFT - found)  # fixed: unlist
 
 
 MAX_LINES = 600
@@ -261,6 +263,7 @@ def test_no_library_module_over_600_lines():
     long = {f.relative_to(ROOT).as_posix() for f in _library_files(ROOT)
             if len(f.read_text().splitlines()) > MAX_LINES}
     assert long <= LONG_MODULES_LEFT, sorted(long - LONG_MODULES_LEFT)
+    assert LONG_MODULES_LEFT <= long, sorted(LONG_MODULES_LEFT - long)  # split: unlist it
 
 
 def backend_switches(root):
