@@ -13,7 +13,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's file-creation mask (read without changing it), e.g. ``0o022``."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -44,7 +45,7 @@ def atomic_path(path, suffix: str | None = None) -> Iterator[Path]:
         dir=target.parent,
     )
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; results are ordinary files
+    os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600 files; results are ordinary files
     try:
         yield Path(tmp)
         os.replace(tmp, target)

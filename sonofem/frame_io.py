@@ -78,7 +78,7 @@ def write_frame_h5(frame, path) -> Path:
         h5.attrs["units"] = "mm, N, kPa, MHz, dB"
         for stage, seconds in frame.timings_s.items():
             h5.attrs[f"timing_{stage}_s"] = seconds
-        h5.attrs.update(_fem_attrs(frame.deformation))
+        h5.attrs.update(fem_attrs(frame.deformation))
         model_attrs, model_datasets = imaging.provenance(img)  # imaging_model, probe, psf/*
         h5.attrs.update(model_attrs)
         for name, data in model_datasets.items():
@@ -86,7 +86,7 @@ def write_frame_h5(frame, path) -> Path:
     return path
 
 
-def _fem_attrs(deformation) -> dict:
+def fem_attrs(deformation) -> dict:
     """Deformation-model attributes of a frame.
 
     ``fem_model``, ``J_min`` (min det F outside the rim layer), ``newton_iterations``,

@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 
 from phantoms import SceneError
-from phantoms.atomic import _umask, atomic_path  # noqa: F401  (re-exported for sonofem writers)
+from phantoms.atomic import atomic_path, current_umask  # noqa: F401  (re-exported for sonofem writers)
 
 
 def check_output_dir(outdir, *, overwrite: bool = False) -> None:
@@ -160,7 +160,7 @@ def staged_directory(outdir, *, force: bool = False):
     try:
         parent.mkdir(parents=True, exist_ok=True)
         stage = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.partial-", dir=parent))
-        os.chmod(stage, 0o777 & ~_umask())  # mkdtemp makes 0700 folders
+        os.chmod(stage, 0o777 & ~current_umask())  # mkdtemp makes 0700 folders
     except OSError as exc:
         raise SceneError(f"cannot write into {parent}: {exc.strerror}", "-o") from None
     try:

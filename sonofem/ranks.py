@@ -95,11 +95,11 @@ class DeformationRecord:
     @classmethod
     def of(cls, deformation) -> DeformationRecord:
         """The record of a ``fem`` deformation (linear, neo-Hookean or probe patch)."""
-        from sonofem.frame_io import _fem_attrs  # the one list of what a frame file records
+        from sonofem.frame_io import fem_attrs  # the one list of what a frame file records
 
         return cls(depth_mm=float(deformation.depth_mm),
                    reaction_force_n=float(deformation.reaction_force_n),
-                   file_attrs=_fem_attrs(deformation))
+                   file_attrs=fem_attrs(deformation))
 
 
 def portable_frame(frame):

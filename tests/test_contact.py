@@ -201,13 +201,13 @@ def test_frame_attributes_of_a_contact_frame(level):
     from sonofem import frame_io
 
     _, (_, deep), prescribed = level
-    attrs = frame_io._fem_attrs(deep)
+    attrs = frame_io.fem_attrs(deep)
     # the frame.h5 attributes, the values of the deformation (measured above)
     assert attrs["contact_model"] == "contact"
     assert attrs["contact_width_mm"] == pytest.approx(deep.contact_width_mm, rel=1e-15)
     assert attrs["contact_area_mm2"] == pytest.approx(deep.contact_area_mm2, rel=1e-15)
     assert 0 <= attrs["max_penetration_mm"] <= contact.PENETRATION_TOL_MM
-    assert frame_io._fem_attrs(prescribed)["contact_model"] == "prescribed"
+    assert frame_io.fem_attrs(prescribed)["contact_model"] == "prescribed"
 
 
 @pytest.mark.parametrize("keys, message", [

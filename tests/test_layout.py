@@ -242,8 +242,6 @@ PRIVATE_IMPORTS_LEFT = {
     "scatterers/cells.py: scatterers.tiles._check",
     "scatterers/kernels.py: scatterers.streams._M1",
     "scatterers/kernels.py: scatterers.streams._M2",
-    "sonofem/output.py: phantoms.atomic._umask",
-    "sonofem/ranks.py: sonofem.frame_io._fem_attrs",
 }
 
 
