@@ -13,6 +13,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from fem.evaluation.gradient import GradientFromDisplacement
 from fem.evaluation.lattice import (
     TensorField,
     jacobian_coefficients,
@@ -122,7 +123,7 @@ class UnitSolution:
 
 
 @dataclass(frozen=True, eq=False)
-class Deformation:
+class Deformation(GradientFromDisplacement):
     """Displacement of the block for one probe indentation (linear elasticity).
 
     Build it with :func:`fem.solve` or :meth:`fem.FEM.solve`; derive other depths with
@@ -279,9 +280,13 @@ class ContactDeformation(Deformation):
 class DeformationResult(Protocol):
     """What every result of :func:`fem.solve` offers, whichever model solved it.
 
-    Implemented by :class:`Deformation` (linear), :class:`ContactDeformation` and
-    :class:`fem.hyperelastic.model.NonlinearDeformation`; the frame writers
-    (:mod:`sonofem.frame_io`) read nothing else.
+    Implemented by :class:`Deformation` (linear), :class:`ContactDeformation`,
+    :class:`fem.hyperelastic.model.NonlinearDeformation`, and the real-time results
+    :class:`fem.realtime.response.PatchDeformation` (condensed linear response) and
+    :class:`fem.reduced.response.ReducedDeformation` (reduced neo-Hookean response; their
+    ``min_jacobian`` is NaN, not computed); the frame writers (:mod:`sonofem.frame_io`) read
+    nothing else. ``gradient_at`` is :func:`fem.evaluation.gradient.central_gradient` of
+    ``displacement_at`` for every one of them.
     """
 
     depth_mm: float
@@ -295,5 +300,7 @@ class DeformationResult(Protocol):
     def max_abs_displacement_mm(self) -> np.ndarray: ...  # noqa: D102
 
     def displacement_at(self, points_mm) -> np.ndarray: ...  # noqa: D102
+
+    def gradient_at(self, points_mm, step_mm: float = ...) -> np.ndarray: ...  # noqa: D102
 
     def scaled(self, factor: float) -> Deformation: ...  # noqa: D102

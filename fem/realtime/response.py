@@ -32,6 +32,7 @@ from mpi4py import MPI
 from scipy import linalg
 
 from fem import presets
+from fem.evaluation.gradient import GradientFromDisplacement
 from fem.evaluation.lattice import TensorField
 from fem.linear.model import ELEMENT_DEGREE, check_depth
 from fem.mesh.probe import Probe
@@ -97,7 +98,7 @@ class UnitPatch:
 
 
 @dataclass(frozen=True, eq=False)
-class PatchDeformation:
+class PatchDeformation(GradientFromDisplacement):
     """The block's displacement for one footprint at one depth (condensed model).
 
     Attributes
@@ -109,6 +110,8 @@ class PatchDeformation:
 
     unit: UnitPatch
     depth_mm: float
+    fem_model = "linear"  # class attributes: the result protocol's (fem.DeformationResult)
+    min_jacobian = float("nan")  # not computed by the condensed response
 
     @property
     def reaction_force_n(self) -> float:

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fem.evaluation.gradient import GradientFromDisplacement
 from phantoms.errors import SceneError
 
 ORDERS = {"linear": 2, "cubic": 4}
@@ -84,7 +85,7 @@ def stencil(nodes, x: float, order: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 @dataclass(frozen=True, eq=False)
-class ReducedDeformation:
+class ReducedDeformation(GradientFromDisplacement):
     """One frame's deformation from the reduced response (the interface the frames use).
 
     Attributes
@@ -119,6 +120,7 @@ class ReducedDeformation:
     _snaps: np.ndarray = field(repr=False, default=None)
     _weights: np.ndarray = field(repr=False, default=None)
     _values: np.ndarray = field(repr=False, default=None)
+    min_jacobian = float("nan")  # a class attribute: J is not reconstructed from snapshots
 
     def displacement_at(self, points_mm) -> np.ndarray:
         """(N, 3) displacement (mm) at reference points (world mm); NaN off the lattice."""
