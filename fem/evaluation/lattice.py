@@ -60,7 +60,7 @@ def box_reflections(cells_per_axis, reflect=None) -> np.ndarray:
     return out
 
 
-def kuhn_tetrahedra(cells_per_axis, reflect=None) -> np.ndarray:
+def kuhn_tetrahedra(cells_per_axis, reflect=None, x_layers=None) -> np.ndarray:
     """Vertex indices of the Kuhn split of a tensor grid of boxes.
 
     Parameters
@@ -70,6 +70,9 @@ def kuhn_tetrahedra(cells_per_axis, reflect=None) -> np.ndarray:
     reflect : tuple of 3 (n_i,) bool arrays, optional
         Per axis, the box layers whose split is mirrored along that axis (a mesh
         mirror-symmetric about a plane between layers). Default: none.
+    x_layers : (2,) int, optional
+        Only the boxes of the x layers ``[start, stop)`` (a slab of the grid, one MPI
+        rank's share of the cells), indexed in the whole lattice. Default: all.
 
     Returns
     -------
@@ -78,10 +81,15 @@ def kuhn_tetrahedra(cells_per_axis, reflect=None) -> np.ndarray:
         the 6 tetrahedra of each box in :data:`PERMUTATIONS` order.
     """
     n = np.asarray(cells_per_axis, dtype=np.int64)
+    start, stop = (0, int(n[0])) if x_layers is None else (int(x_layers[0]), int(x_layers[1]))
     strides = np.array([(n[1] + 1) * (n[2] + 1), n[2] + 1, 1], dtype=np.int64)
-    box = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
+    box = np.stack(np.meshgrid(np.arange(start, stop, dtype=np.int64), np.arange(n[1]),
+                               np.arange(n[2]), indexing="ij"), -1).reshape(-1, 3)
     base = box @ strides
-    refl = box_reflections(n, reflect)
+    refl = np.zeros(box.shape, dtype=bool)
+    if reflect is not None:  # as box_reflections, for this slab's boxes only
+        for i in range(3):
+            refl[:, i] = np.asarray(reflect[i], bool).reshape(int(n[i]))[box[:, i]]
     tets = []
     for perm in PERMUTATIONS:
         first = np.full(len(box), perm[0])

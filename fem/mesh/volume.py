@@ -11,9 +11,9 @@ import numpy as np
 from mpi4py import MPI
 
 from fem import compat
-from fem.evaluation.lattice import kuhn_tetrahedra
 from fem.mesh.grading import Refinement, graded_axis
 from fem.mesh.probe import Probe
+from fem.mesh.slabs import slab
 from fem.presets import MeshSizes
 from phantoms.errors import SceneError, SceneWarning
 from phantoms.phantom import Phantom
@@ -215,13 +215,9 @@ class Volume:
         return np.array([[a[0] for a in self.axes_mm], [a[-1] for a in self.axes_mm]])
 
     def _make_mesh(self, comm):
-        if comm.rank == 0:
-            points = np.stack(np.meshgrid(*self.axes_mm, indexing="ij"), -1).reshape(-1, 3)
-            if getattr(self, "point_map", None) is not None:
-                points = self.point_map.to_world(points)
-            cells = kuhn_tetrahedra(self.cells_per_axis, getattr(self, "reflect", None))
-        else:
-            points, cells = np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64)
+        """Every rank builds its slab of the cells and points (:mod:`fem.mesh.slabs`)."""
+        cells, points = slab(self.axes_mm, getattr(self, "reflect", None), comm.size,
+                             comm.rank, getattr(self, "point_map", None))
         return compat.create_tet_mesh(comm, cells, points)
 
     def _tag_cells(self):
