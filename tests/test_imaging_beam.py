@@ -149,8 +149,8 @@ def test_focused_field_focal_width_matches_array_factors():
         pitch_mm=pitch, element_width_mm=0.0, elements=128, transmit_aperture_mm=7.5,
         transmit_focus_mm=z, f_number_receive=1.5)[0]
     expected = array_factor(d, 25, pitch, z) * array_factor(d, 33, pitch, z)
-    measured = beam_mod._half_max_width(h, d[1])
-    assert measured == pytest.approx(beam_mod._half_max_width(expected, d[1]), rel=0.01)
+    measured = beam_mod.half_max_width(h, d[1])
+    assert measured == pytest.approx(beam_mod.half_max_width(expected, d[1]), rel=0.01)
     np.testing.assert_allclose(np.abs(h) / abs(h[0]), expected, atol=0.01)
 
 
@@ -180,7 +180,7 @@ def test_elevation_field_fraunhofer_at_focus_and_fresnel_integral():
     g = beam_mod.elevation_field([18.0], y, centre_frequency_mhz=7.6, bandwidth=0.01,
                                  speed_of_sound_m_s=1540.0, element_height_mm=5.0,
                                  elevation_focus_mm=18.0)[0]
-    assert beam_mod._half_max_width(g[750:], y[1] - y[0]) == pytest.approx(
+    assert beam_mod.half_max_width(g[750:], y[1] - y[0]) == pytest.approx(
         0.8859 * LAMBDA * 18.0 / 5.0, rel=0.005)
     # in the near field (5 mm, no lens): the closed form equals the Fresnel integral
     # summed directly (trapezoid, 200,001 points over the strip)
@@ -203,7 +203,7 @@ def test_chirp_gives_the_speckle_size():
     x = np.linspace(-2.0, 2.0, 4001)
     h = np.exp(-0.5 * (x / sigma) ** 2 + 1j * beta * x**2)
     r = np.correlate(h, h, mode="full")[x.size - 1:]  # lags 0, dx, ...
-    speckle = beam_mod._half_max_width(np.abs(r) ** 2, x[1] - x[0])
+    speckle = beam_mod.half_max_width(np.abs(r) ** 2, x[1] - x[0])
     assert beam_mod.chirp_for_speckle_size(sigma, speckle) == pytest.approx(beta, rel=0.005)
     # no chirp when the speckle is as coarse as the envelope
     assert beam_mod.chirp_for_speckle_size(sigma, sigma * beam_mod.FWHM_PER_SIGMA) == 0.0

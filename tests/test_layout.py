@@ -252,8 +252,7 @@ def test_no_private_name_imported_from_another_module():
 
 
 MAX_LINES = 600
-LONG_MODULES_LEFT = {"fem/realtime/response.py",
-                     "imaging/beam.py"}
+LONG_MODULES_LEFT = {"fem/realtime/response.py"}
 """Library modules over :data:`MAX_LINES` today (issue 24's remainder); none may be added."""
 
 
