@@ -68,7 +68,8 @@ class PairMotion:
 
 
 def tissue_point(displacement_at: DisplacementFn, world_mm, *, max_iterations: int = 200,
-                 tolerance_mm: float = INVERSE_TOLERANCE_MM) -> tuple[np.ndarray, int]:
+                 tolerance_mm: float = INVERSE_TOLERANCE_MM,
+                 singular=None) -> tuple[np.ndarray, int]:
     """Solve ``X + u(X) = x`` for the reference tissue point ``X`` of each world point.
 
     Parameters
@@ -80,17 +81,22 @@ def tissue_point(displacement_at: DisplacementFn, world_mm, *, max_iterations: i
     max_iterations : int
     tolerance_mm : float
         Largest residual ``|X + u(X) - x|`` accepted, mm.
+    singular : (N,) array_like of bool, optional
+        Points where the field may be singular (a sharp face's rim): one of them that
+        does not converge is NaN instead of an error.
 
     Returns
     -------
     X : (N, 3) ndarray
-        World mm; NaN where the iteration leaves the block (no tissue there).
+        World mm; NaN where the iteration leaves the block (no tissue there) or a
+        ``singular`` point does not converge.
     iterations : int
 
     Raises
     ------
     ValueError
-        When the iteration does not converge (``|grad u| >= 1``: a crushed field).
+        When the iteration does not converge (``|grad u| >= 1``: a crushed field) at a
+        point not marked ``singular``.
     """
     x = np.asarray(world_mm, dtype=float).reshape(-1, 3)
     X = x.copy()
@@ -105,7 +111,14 @@ def tissue_point(displacement_at: DisplacementFn, world_mm, *, max_iterations: i
         active = active[~lost & (step > tolerance_mm)]
         if active.size == 0:
             return X, it
-    worst = float(np.max(step[np.isfinite(step)]))
+    step = step[~lost & (step > tolerance_mm)]  # those of the points still active
+    if singular is not None:
+        allowed = np.asarray(singular, bool).reshape(-1)[active]
+        X[active[allowed]] = np.nan  # the rim's singular gradient: no one-to-one truth
+        step, active = step[~allowed], active[~allowed]
+        if active.size == 0:
+            return X, max_iterations
+    worst = float(np.max(step))
     raise ValueError(f"the inverse map X + u(X) = x did not converge in {max_iterations} "
                      f"iterations (last step {worst:.3g} mm): the displacement gradient is "
                      "too large (>= 1) for a one-to-one motion; use a smaller depth")
@@ -127,7 +140,7 @@ def displacement_gradient(displacement_at: DisplacementFn, points_mm,
 
 def pair_motion(probe_mm, zone_k: AcquisitionZone, zone_next: AcquisitionZone,
                 displacement_k: DisplacementFn | None,
-                displacement_next: DisplacementFn | None) -> PairMotion:
+                displacement_next: DisplacementFn | None, singular=None) -> PairMotion:
     """True displacement and axial strain of frame ``k``'s pixels into frame ``k + 1``.
 
     Parameters
@@ -139,6 +152,10 @@ def pair_motion(probe_mm, zone_k: AcquisitionZone, zone_next: AcquisitionZone,
     displacement_k, displacement_next : callable or None
         The two frames' displacement fields (reference world mm -> mm); None: no
         deformation (depth 0).
+    singular : (...) array_like of bool, optional
+        Query points where frame ``k``'s field may be singular (next to a sharp face's
+        rim): where its inverse map does not converge they are NaN, not an error
+        (:func:`tissue_point`).
 
     Returns
     -------
@@ -151,7 +168,8 @@ def pair_motion(probe_mm, zone_k: AcquisitionZone, zone_next: AcquisitionZone,
     shape = probe.shape[:-1]
     flat = probe.reshape(-1, 3)
     x = zone_k.probe_to_world(flat)
-    X, iterations = tissue_point(u_k, x)
+    X, iterations = tissue_point(u_k, x, singular=None if singular is None else
+                                 np.broadcast_to(singular, shape).reshape(-1))
     ok = np.isfinite(X).all(axis=1)
     moved = np.full_like(X, np.nan)
     moved[ok] = X[ok] + evaluate_displacement(u_n, X[ok])

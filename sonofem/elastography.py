@@ -115,11 +115,45 @@ def check_depths(depths_mm, option: str = "--depths") -> list[float]:
     return depths
 
 
+def rim_layer_mask(scene: Scene, points_mm) -> np.ndarray:
+    """(...) bool: probe-frame points within the rim layer of the probe face's rim.
+
+    The rim is the footprint's outline on the face (depth 0 of the probe frame,
+    ``FEM.Footprint`` or the default face, centred on the zone). Within
+    :data:`fem.evaluation.deformation.RIM_LAYER_MM` of it a sharp face's linear field is
+    singular: on a fine mesh (``FEM.Preset "accurate"``, 0.0625 mm) its gradient reaches 1
+    there, so no tissue point maps one-to-one to the pixel (the layer ``auto``'s range
+    check leaves out too).
+
+    Parameters
+    ----------
+    scene : Scene
+    points_mm : (..., 3) array_like
+        Probe-frame points (lateral, elevation, depth), mm.
+    """
+    from fem import presets
+    from fem.evaluation.deformation import RIM_LAYER_MM
+    from fem.mesh.probe import Probe
+
+    probe = Probe.from_zone(scene.zone, scene.grid, presets.resolve(scene.fem).footprint_mm)
+    p = np.asarray(points_mm, float)
+    half = np.array([probe.width_mm, probe.elevation_mm]) / 2.0
+    off = np.abs(p[..., :2]) - half  # > 0 outside the footprint along that axis
+    outside = np.hypot(*np.moveaxis(np.maximum(off, 0.0), -1, 0))
+    in_plane = np.where((off <= 0).all(axis=-1), -off.max(axis=-1), outside)
+    return np.hypot(in_plane, p[..., 2]) < RIM_LAYER_MM
+
+
 def true_motion(frame_k, frame_next, points_mm):
-    """:func:`scatterers.motion.pair_motion` of two pipeline frames at probe-frame points."""
+    """:func:`scatterers.motion.pair_motion` of two pipeline frames at probe-frame points.
+
+    A pixel within the rim layer of frame ``k``'s face (:func:`rim_layer_mask`) whose
+    inverse map does not converge (a sharp face's singular rim) has no truth (NaN).
+    """
     u_k = None if frame_k.deformation is None else frame_k.deformation.displacement_at
     u_n = None if frame_next.deformation is None else frame_next.deformation.displacement_at
-    return pair_motion(points_mm, frame_k.zone, frame_next.zone, u_k, u_n)
+    singular = None if u_k is None else rim_layer_mask(frame_k.scene, points_mm)
+    return pair_motion(points_mm, frame_k.zone, frame_next.zone, u_k, u_n, singular=singular)
 
 
 def simulate_sequence(scene: Scene, depths_mm, *, track: bool = True, base=None, comm=None,

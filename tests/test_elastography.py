@@ -197,3 +197,15 @@ def test_cli_writes_the_sequence(tmp_path, capsys):
         np.testing.assert_allclose(h5["frames/depth_mm"][:], [1.9, 2.0, 2.1])
         assert h5["estimate/strain"].shape[0] == 2
         assert h5.attrs["fem_model"] == "linear"
+
+
+def test_rim_layer_mask_is_the_layer_around_the_faces_outline():
+    # the thesis scene's 12 x 1 mm face (FEM.Footprint): points
+    # within fem.evaluation.deformation.RIM_LAYER_MM (0.25 mm) of its outline at depth 0,
+    # distances by hand: (6, 0, 0) on the rim, (5.9, 0, 0.1) 0.14 mm, (6.2, 0, 0) 0.2 mm,
+    # (6, 0, 0.3) 0.3 mm, (0, 0, 0) 0.5 mm (the elevation edge), (0, 0, 1) 1.1 mm
+    scene = phantoms.load_scene(EXAMPLES / "thesis_homogeneous.json")
+    points = np.array([[6, 0, 0], [-5.9, 0, 0.1], [6.2, 0, 0], [6, 0, 0.3], [0, 0, 0],
+                       [0, 0, 1.0], [0, 0.6, 0.2]], float)
+    mask = elastography.rim_layer_mask(scene, points)
+    assert mask.tolist() == [True, True, True, False, False, False, True]

@@ -59,3 +59,17 @@ def test_diverging_inverse_map_is_an_error():
     # |grad u| = 1.5 > 1: the fixed point cannot converge; the message says why
     with pytest.raises(ValueError, match="too large"):
         tissue_point(lambda p: -1.5 * p, np.ones((3, 3)), max_iterations=50)
+
+
+def test_a_singular_point_that_does_not_converge_has_no_tissue():
+    # u = -1.5 x (|grad u| > 1) around the first point only: marked singular it is NaN and
+    # the others are solved exactly (u = 0 there, so X = x); unmarked it stays the error
+    def u(p):
+        near = np.linalg.norm(p - 1.0, axis=1) < 0.5
+        return np.where(near[:, None], -1.5 * p, 0.0)
+    x = np.array([[1.0, 1.0, 1.0], [5.0, 5.0, 5.0], [9.0, 2.0, 3.0]])
+    X, _ = tissue_point(u, x, max_iterations=50, singular=[True, False, False])
+    assert np.isnan(X[0]).all()
+    np.testing.assert_array_equal(X[1:], x[1:])
+    with pytest.raises(ValueError, match="too large"):
+        tissue_point(u, x, max_iterations=50, singular=[False, True, True])
