@@ -44,13 +44,7 @@ import numpy as np
 from phantoms.atomic import atomic_path
 from phantoms.zone import AcquisitionZone
 from scatterers.model import Scatterers
-from scatterers.textformat import (
-    BLOCK_ROWS,
-    check_precision,
-    format_block_bytes,
-    format_row,
-    iter_table_text,
-)
+from scatterers.textformat import BLOCK_ROWS, check_precision, format_block_bytes, format_row
 
 TEXT_MODES = ("RAW", "PROJECTED", "SPACE")
 BINARY_MODES = ("NPZ", "HDF5")
@@ -61,7 +55,8 @@ N_ELEMENT_BOXES = 10
 #: Depth range of the element boxes in the zone frame, mm (just above the probe face).
 ELEMENT_BOX_DEPTH_MM = (-0.75, -0.90)
 LAYOUTS = ("scus", "sonofem-0")
-#: Rows formatted per ``%`` call by :func:`write_chunks` (~3 MB of temporary Python floats).
+#: Rows formatted per :func:`~scatterers.textformat.format_block_bytes` call by
+#: :func:`write_chunks` (``full`` precision: ~3 MB of temporary Python floats).
 STREAM_BLOCK_ROWS = 1 << 14
 
 
@@ -195,14 +190,13 @@ def write(
     if mode in BINARY_MODES:
         _write_binary(path, scatterers, zone, mode)
         return path
-    header = _text_header(zone, mode, grid_dimension_mm, precision)
+    header = _text_header(zone, mode, grid_dimension_mm, precision).encode()
     with atomic_path(path) as tmp:
-        with open(tmp, "w") as f:
+        with open(tmp, "wb") as f:
             f.write(header)
             for start in range(0, len(scatterers), BLOCK_ROWS):
                 table = _rows(scatterers, zone, mode, slice(start, start + BLOCK_ROWS))
-                for text in iter_table_text(table, precision):
-                    f.write(text)
+                f.write(format_block_bytes(table, precision))
     return path
 
 

@@ -5,11 +5,11 @@ is ``printf("%g")``: 6 significant digits, trailing zeros removed, exponent form
 below 1e-4 and from 1e6 up. ``precision="full"`` writes ``%.17g``, which
 round-trips every float64 exactly.
 
-Formatting is one C-level ``%`` call per block of :data:`BLOCK_ROWS` rows (no
-Python loop over rows or numbers): about 0.15 us per number, 2.3x faster than
-``numpy.savetxt``. A NumPy byte-table formatter (digits from 1000-entry tables,
-fixed-width records, padding removed at the end) was measured slower on this
-machine (110 vs 93 ms of CPU for 648k numbers), so it is not used.
+``%g`` into bytes (:func:`format_block_bytes`, what the files are written with) is
+vectorised with NumPy (:mod:`scatterers.gformat`: 16-byte records, the zeros removed):
+48 vs 123 ms of CPU for 648k numbers against one C-level ``%`` call per block, which
+:func:`iter_table_text` and ``precision="full"`` still use (about 0.15 us per number,
+2.3x faster than ``numpy.savetxt``).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+
+from scatterers.gformat import format_g_bytes
 
 PRECISIONS = ("scus", "full")
 #: Rows formatted per ``%`` call (bounds the temporary Python floats to ~20 MB).
@@ -63,13 +65,15 @@ def iter_table_text(table: np.ndarray, precision: str = "scus") -> Iterator[str]
 def format_block_bytes(table: np.ndarray, precision: str = "scus") -> bytes:
     """ASCII bytes of the rows of ``table`` (at most :data:`BLOCK_ROWS` rows: one ``%`` call).
 
-    The same characters as :func:`iter_table_text`; formatting into ``bytes`` is ~8 %
-    cheaper than into ``str`` and needs no encoding on the way to the file.
+    The same characters as :func:`iter_table_text`; ``scus`` through
+    :func:`scatterers.gformat.format_g_bytes` (any number of rows).
     """
     spec = _SPEC[check_precision(precision)].encode()
     table = np.asarray(table, dtype=np.float64)
     if table.ndim != 2:
         raise ValueError(f"expected a 2-D table of numbers, got shape {table.shape}")
+    if precision == "scus":
+        return format_g_bytes(table)
     row = b" ".join([spec] * table.shape[1]) + b"\n"
     return (row * len(table)) % tuple(table.ravel().tolist())
 
