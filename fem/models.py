@@ -31,8 +31,9 @@ from fem.mesh.probe import Probe
 from fem.mesh.probe_face import contact_margin_mm, edge_radius_mm
 from fem.mesh.volume import Volume
 from fem.plan import linear_only as plan_linear_only
-from fem.plan import nonlinear_element, requested_model
-from fem.solvers.limits import check_direct_size
+from fem.plan import nonlinear_element, requested_model, tangent_solver
+from fem.solvers.iterative import tangent_name as iterative_name
+from fem.solvers.limits import check_direct_size, tensor_mesh_dofs
 from phantoms.scene import AUTO_MAX_COMPRESSION as SCENE_AUTO_MAX_COMPRESSION
 from phantoms.scene import Scene
 
@@ -66,15 +67,39 @@ def build_hyperelastic(scene: Scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD
     cls = hyperelastic_class(scene.phantom, settings.element)  # refused before the mesh
     axes = contact_axes(scene.grid, scene.phantom, probe, sizes, symmetry, margin)
     element = "TH" if cls is MixedHyperelasticFEM else (settings.element or "P2")
-    check_direct_size(axes, element, f"the neo-Hookean mesh of FEM.Preset {settings.preset!r}"
-                      + (f" with a {radius:g} mm rounded face (a contact band of "
-                         f"{sizes.h_min_mm:g} mm elements)" if margin > 0 else ""),
-                      'use FEM.Preset "balanced" (22 um from the banded reference with a '
-                      'rounded face, docs/bench-hyperelastic.md), FEM.EdgeRadius 0, a larger '
-                      'FEM.Resolution, or FEM.Model "linear"')  # before the mesh
+    what = (f"the neo-Hookean mesh of FEM.Preset {settings.preset!r}"
+            + (f" with a {radius:g} mm rounded face (a contact band of "
+               f"{sizes.h_min_mm:g} mm elements)" if margin > 0 else ""))
+    hint = ('use FEM.Preset "balanced" (22 um from the banded reference with a rounded face, '
+            'docs/bench-hyperelastic.md), FEM.EdgeRadius 0, a larger FEM.Resolution, '
+            'FEM.Solver "auto" (iterative beyond the direct limit), or FEM.Model "linear"')
+    amg = tangent_amg(axes, element, r.solver, comm, what, hint)  # before the mesh
     volume = Volume(scene.grid, scene.phantom, probe, sizes, symmetry=symmetry,
                     axes_mm=axes, comm=comm)
+    if amg:
+        return cls(volume, element=element, contact=r.contact, edge_radius_mm=radius, amg=amg)
     return cls(volume, element=element, contact=r.contact, edge_radius_mm=radius)
+
+
+def tangent_amg(axes, element: str, requested: str, comm, what: str, hint: str):
+    """The AMG of the neo-Hookean tangent's Newton-Krylov solve, or None to factorise it.
+
+    :func:`fem.plan.tangent_solver` on the banded mesh's dofs (rank 0's decision on every
+    rank); a direct request beyond :data:`fem.solvers.limits.MAX_DIRECT_DOFS` is refused
+    (:func:`fem.solvers.limits.check_direct_size`). A switch to the iterative solver is
+    said in one line.
+    """
+    if requested == "mumps" or element == "TH":
+        check_direct_size(axes, element, what, hint)
+    dofs = tensor_mesh_dofs(axes, element)
+    decision = tangent_solver(dofs, element, requested, comm.size, what)
+    solver = comm.bcast(decision.solver, root=0)
+    if solver == "mumps":
+        return None
+    if requested == "auto":
+        announce(comm, f"FEM.Solver {decision.reason}: Newton-Krylov "
+                       f"({iterative_name(solver)})")
+    return solver
 
 
 def hyperelastic_class(phantom, element=None):

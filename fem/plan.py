@@ -19,8 +19,11 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from fem import presets
+from fem.mesh.axes import build_axes
 from fem.mesh.probe import Probe
 from fem.mesh.symmetry import detect_symmetry
+from fem.solvers import memory
+from fem.solvers.limits import MAX_DIRECT_DOFS, tensor_mesh_dofs
 from phantoms.errors import SceneError
 from phantoms.pose import MAX_TILT_DEG, push_pose
 from phantoms.scene import AUTO_MAX_COMPRESSION, MODELS, Scene
@@ -215,6 +218,73 @@ def _symmetry(scene: Scene, resolved, tilted_probe: bool) -> Choice:
     return Choice(planes, why)
 
 
+def mpi_ranks() -> int:
+    """MPI ranks of this run from the launcher's environment (no MPI call), else 1."""
+    import os
+
+    for key in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "MV2_COMM_WORLD_SIZE"):
+        value = os.environ.get(key, "")
+        if value.isdigit() and int(value) > 0:
+            return int(value)
+    return 1
+
+
+def linear_dofs(scene: Scene, resolved=None) -> int:
+    """Unknowns of the scene's linear mesh, counted from its node axes (no mesh)."""
+    r = resolved or presets.resolve(scene.fem)
+    probe = Probe.from_zone(scene.zone, scene.grid, r.footprint_mm)
+    symmetry = detect_symmetry(scene, probe) if r.symmetry else (False, False)
+    return tensor_mesh_dofs(build_axes(scene.grid, scene.phantom, probe, r.sizes, symmetry),
+                            r.element)
+
+
+def linear_solver(scene: Scene, resolved=None, ranks: int | None = None) -> memory.Decision:
+    """The linear model's solver: ``FEM.Solver`` checked, ``auto`` decided (no mesh).
+
+    :func:`fem.solvers.memory.choose_solver` on the dofs of the scene's mesh
+    (:func:`linear_dofs`) and the memory of this node; the linear model's build
+    (:func:`fem.linear.build.build`) takes the same decision, rank 0's under MPI.
+
+    Raises
+    ------
+    phantoms.SceneError
+        ``FEM.Solver``: an iterative solver with TH, or a system predicted not to fit.
+    """
+    r = resolved or presets.resolve(scene.fem)
+    if r.element == "TH" and r.solver in memory.ITERATIVE:
+        raise SceneError(
+            f"FEM.Solver {r.solver!r} (conjugate gradients) needs a positive definite system "
+            "(P1 or P2); TH's saddle point is indefinite: use FEM.Solver \"mumps\" (or "
+            '"auto"), or FEM.Element "P2" for nu < 0.5 (docs/bench-fem.md, nu -> 0.5)',
+            "FEM.Solver")
+    return memory.choose_solver(linear_dofs(scene, r), r.element, r.solver,
+                                ranks=ranks or mpi_ranks(),
+                                what=f"the linear system of FEM.Preset {scene.fem.preset!r}")
+
+
+def tangent_solver(dofs: int, element: str, requested: str, ranks: int = 1,
+                   what: str = "the neo-Hookean tangent") -> memory.Decision:
+    """The neo-Hookean tangent's solver for ``dofs`` (its banded mesh's, before the mesh).
+
+    ``mumps`` (factorised: CHOLMOD or MUMPS, :mod:`fem.solvers.newton`) or an AMG of
+    :data:`fem.solvers.memory.ITERATIVE` (Newton-Krylov). ``auto`` factorises up to
+    :data:`fem.solvers.limits.MAX_DIRECT_DOFS` where the predicted memory fits
+    (:func:`fem.solvers.memory.choose_solver`); TH is always factorised.
+
+    Raises
+    ------
+    phantoms.SceneError
+        ``FEM.Solver``: an iterative solver with TH, or a system predicted not to fit.
+    """
+    if element == "TH" and requested in memory.ITERATIVE:
+        raise SceneError(f"FEM.Solver {requested!r} does not solve the mixed (TH) neo-Hookean "
+                         'tangent; use "auto" or "mumps", or nu < 0.499 (P2)', "FEM.Solver")
+    if requested == "mumps" or element == "TH":
+        requested = "mumps"
+    return memory.choose_solver(dofs, element, requested, ranks=ranks,
+                                direct_ok=dofs <= MAX_DIRECT_DOFS, what=what)
+
+
 def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = None,
               kind: str = "frame", deform: bool | None = None) -> Plan:
     """Decide how ``scene`` is solved (no mesh, no solve, no dolfinx).
@@ -264,8 +334,9 @@ def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = No
     if contact and settings.patch != "contact":
         patch = Choice(settings.patch, "the tilted face's plane held on the footprint "
                                        "(fem.linear.contact's bilateral variant)")
-    linear_solver = Choice(resolved.solver, "FEM.Solver" if settings.solver else
-                           f"preset {settings.preset}")
+    def solver_choice():  # not for the contact model or a path (their own solvers)
+        decision = linear_solver(scene, resolved)
+        return Choice(decision.solver, decision.reason)
 
     def plan(route, model_choice, element, nl_element, solver, keep=None, notes=()):
         sym = _symmetry(scene, resolved, contact)
@@ -274,19 +345,27 @@ def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = No
 
     linear_element = Choice(resolved.element, "FEM.Element" if settings.element else
                             f"preset {settings.preset}")
-    if kind == "path":
-        notes = ()
-        if requested == "auto":
-            notes = ("FEM.Model auto: --path keeps the linear model (real-time sliding uses "
-                     "the precomputed linear probe response; its range is not checked); for a "
-                     "neo-Hookean frame at one position use `sonofem run`",)
-        elif requested != "linear":
-            notes = (f"FEM.Model {requested}: --path uses the linear probe response "
-                     "(precomputed, exact for linear elasticity only); the frames are linear",)
-        return plan("realtime", Choice("linear", "a probe path slides the precomputed linear "
-                                                 "probe response (fem.realtime)"),
-                    linear_element, None, Choice("condensed probe response", "fem.realtime, "
-                                                 "cached"), notes=notes)
+    if kind == "path":  # the response is chosen as the frame's model (sonofem.realtime_reduced)
+        reason = linear_only(scene) if requested == "auto" else None
+        if requested == "linear" or reason:
+            return plan("realtime", Choice("linear", f"auto, linear here: {reason}" if reason
+                                           else "a probe path slides the precomputed linear "
+                                           "probe response (fem.realtime)"),
+                        linear_element, None, Choice("condensed probe response", "fem.realtime, "
+                                                     "cached"), keep=reason)
+        why = ("the precomputed neo-Hookean response (fem.reduced)" if requested == "neo-hookean"
+               else "the precomputed neo-Hookean response (fem.reduced) where the linear "
+               "solution at the path's depth is out of its range at the scene's position "
+               f"(1 - min det(I + grad u) > {AUTO_MAX_COMPRESSION:g}), else the exact linear "
+               "probe response (fem.realtime)")
+        nl_element = nonlinear_element(scene.phantom, settings.element)
+        if requested == "neo-hookean":
+            return plan("realtime", Choice(requested, why), Choice(nl_element, "the neo-Hookean "
+                        "model's element (fem.reduced trains it)"), nl_element,
+                        Choice("trained probe-frame snapshots", "fem.reduced, cached"))
+        return plan("realtime", Choice(requested, why), linear_element, nl_element,
+                    Choice("condensed probe response or trained probe-frame snapshots",
+                           "fem.realtime or fem.reduced, cached"))
     if requested == "neo-hookean":
         _refuse_neo_hookean(scene, requested)
     if contact:
@@ -302,8 +381,13 @@ def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = No
                     Choice("active set on the linear system", "fem.linear.contact"), keep)
     if requested == "linear":
         return plan("linear", Choice("linear", "FEM.Model linear" if model is None else
-                                     "--model linear"), linear_element, None, linear_solver)
-    newton = Choice("Newton (PETSc SNES) with load steps", "the neo-Hookean model's load path")
+                                     "--model linear"), linear_element, None, solver_choice())
+    newton = Choice("Newton (PETSc SNES) with load steps",
+                    "the neo-Hookean model's load path; its tangent " + (
+                        f"with FEM.Solver {resolved.solver}" if resolved.solver != "auto" else
+                        f"factorised up to {MAX_DIRECT_DOFS:,} dofs where the predicted memory "
+                        f"fits, else GMRES + {memory.ITERATIVE[0]}") + " (fem.models, from "
+                    "the banded mesh's dofs)")
     if requested == "neo-hookean":
         element = nonlinear_element(scene.phantom, settings.element)
         return plan("neo-hookean", Choice("neo-hookean", "FEM.Model neo-hookean" if model is None
@@ -314,9 +398,13 @@ def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = No
     reason = linear_only(scene)
     if reason is not None:
         return plan("linear", Choice("linear", f"auto, linear here: {reason}"), linear_element,
-                    None, linear_solver, keep=reason)
+                    None, solver_choice(), keep=reason)
     return plan("auto", Choice("auto", "linear, or neo-Hookean where the linear 1 - min "
                                        f"det(I + grad u) outside the rim layer exceeds "
                                        f"{AUTO_MAX_COMPRESSION:g}"),
                 linear_element, nonlinear_element(scene.phantom, settings.element),
-                Choice(f"{resolved.solver}, then Newton if switched", linear_solver.reason))
+                _then_newton(solver_choice()))
+
+
+def _then_newton(linear: Choice) -> Choice:
+    return Choice(f"{linear.value}, then Newton if switched", linear.reason)

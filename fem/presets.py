@@ -53,13 +53,14 @@ class Preset:
         ``P1``, ``P2`` or ``TH``.
     sizes : MeshSizes
     solver : str
-        ``mumps`` or ``cg-gamg``.
+        ``auto`` (decided by :func:`fem.plan.make_plan` from the predicted memory,
+        :func:`fem.solvers.memory.choose_solver`), ``mumps``, ``cg-hypre`` or ``cg-gamg``.
     """
 
     name: str
     element: str
     sizes: MeshSizes
-    solver: str = "mumps"
+    solver: str = "auto"
 
 
 # Figures: thesis Table 4.1 scenes at 2.5 mm, quarter model, max scatterer-displacement

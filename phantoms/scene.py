@@ -28,7 +28,11 @@ CONTACTS = ("frictionless", "bonded")
 PATCHES = ("prescribed", "contact")
 """``FEM.Patch``: the footprint's displacement imposed (fast, scales with depth) or
 unilateral frictionless contact against the rigid rounded face (:mod:`fem.linear.contact`)."""
-SOLVERS = ("mumps", "cg-gamg")
+SOLVERS = ("auto", "mumps", "cg-gamg", "cg-hypre")
+"""``FEM.Solver``: ``auto`` (default: the direct ``mumps`` while its predicted memory fits
+well inside the machine's, else ``cg-gamg``, :mod:`fem.solvers.memory`), the direct
+``mumps``, or CG with algebraic multigrid, ``cg-gamg`` (PETSc GAMG with the rigid-body
+near-nullspace) or ``cg-hypre`` (hypre BoomerAMG); TH takes ``mumps`` only."""
 MODELS = ("auto", "linear", "neo-hookean")
 DEFAULT_MODEL = "auto"
 """``FEM.Model`` when the scene has none: linear while its compression outside the rim
@@ -102,7 +106,8 @@ class FemSettings:
     contact : str
         ``frictionless`` (prescribed normal displacement, default) or ``bonded``.
     solver : str or None
-        ``mumps`` (direct) or ``cg-gamg`` (iterative).
+        ``auto`` (the preset's default), ``mumps`` (direct), ``cg-gamg`` or ``cg-hypre``
+        (iterative, :data:`SOLVERS`).
     resolution : float or None
         Scale factor on the preset's element sizes (0.5 = twice as fine).
     footprint_mm : tuple of 2 float or None

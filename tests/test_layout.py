@@ -30,8 +30,8 @@ FEM_PARTS = (
     "fem/presets.py",
     "fem/evaluation/",
     "fem/mesh/",
-    "fem/plan.py",
     "fem/solvers/",
+    "fem/plan.py",
     "fem/linear/",
     "fem/realtime/",
     "fem/hyperelastic/",
@@ -236,7 +236,6 @@ def private_imports(root):
 
 PRIVATE_IMPORTS_LEFT = {
     # issue 24's remainder (each to be made public or moved); none may be added
-    "fem/mesh/contact_band.py: fem.mesh.volume._object_refinements",
     "imaging/simus.py: imaging.bmode._Axis",
     "imaging/simus.py: imaging.bmode._check_inputs",
     "scatterers/cells.py: scatterers.tiles._check",

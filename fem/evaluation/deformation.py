@@ -63,6 +63,11 @@ class UnitSolution:
         :data:`RIM_LAYER_MM`.
     point_map : fem.mesh.turn.TurnMap or None
         World <-> lattice map of a turned probe's mesh (None: the lattice is the world).
+    solver : str
+        The linear solver (``mumps``, ``cg-gamg``, ``cg-hypre``; the neo-Hookean tangent's
+        ``cholmod``, ``mumps``, ``gmres-gamg``, ``gmres-hypre``).
+    krylov_iterations : int
+        Krylov iterations of the solve (0 for a direct one).
     """
 
     field: TensorField
@@ -74,6 +79,8 @@ class UnitSolution:
     writer: object = None
     guard_samples: np.ndarray | None = field(default=None, repr=False)
     point_map: object = field(default=None, repr=False)
+    solver: str = "mumps"
+    krylov_iterations: int = 0
     _jacobian: np.ndarray | None = field(default=None, repr=False)
 
     def jacobian_coefficients(self) -> np.ndarray:
@@ -180,6 +187,16 @@ class Deformation(GradientFromDisplacement):
     def element(self) -> str:
         """``P1``, ``P2`` or ``TH``."""
         return self.unit.element
+
+    @property
+    def fem_solver(self) -> str:
+        """The linear solver of the solve (:attr:`UnitSolution.solver`)."""
+        return self.unit.solver
+
+    @property
+    def krylov_iterations(self) -> int:
+        """Krylov iterations of the solve (0 for a direct one)."""
+        return self.unit.krylov_iterations
 
     @property
     def timings(self) -> dict:

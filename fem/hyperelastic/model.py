@@ -141,6 +141,8 @@ class HyperelasticFEM(FEM):
     quadrature_degree : int, optional
         Default :data:`ROUNDED_QUADRATURE_DEGREE` with a rounded face, else
         :data:`QUADRATURE_DEGREE`.
+    amg : str, optional
+        ``"cg-hypre"`` / ``"cg-gamg"``: GMRES + that AMG on the tangent (Newton-Krylov).
 
     Attributes
     ----------
@@ -149,7 +151,8 @@ class HyperelasticFEM(FEM):
     """
 
     def __init__(self, volume: Volume, *, contact="frictionless", bottom="clamped",
-                 edge_radius_mm=0.0, quadrature_degree=None, element="P2"):
+                 edge_radius_mm=0.0, quadrature_degree=None, element="P2", amg=None):
+        self.amg = amg
         if element != "P2":
             raise SceneError(f'the neo-Hookean model uses P2 displacement, not {element}; '
                              'remove FEM.Element or set it to "P2"', "FEM.Element")
@@ -211,7 +214,8 @@ class HyperelasticFEM(FEM):
 
     def _assemble(self):
         self.newton = NewtonSolver(self._residual_ufl, self._tangent_ufl, self._u,
-                                   factor_solver=self.factor_solver)
+                                   factor_solver=self.factor_solver,
+                                   amg=getattr(self, "amg", None))
 
     def _face(self, depth_mm: float):
         """Per top y-dof: the face's push and whether it is on the flat part.
@@ -562,6 +566,8 @@ class HyperelasticFEM(FEM):
             writer=writer,
             guard_samples=self.volume.probe.rim_distance_mm(sample_centroids_mm(field))
             > RIM_LAYER_MM,
+            solver=self.newton.factor_solver,
+            krylov_iterations=self.newton.krylov_iterations,
         )
         return NonlinearDeformation(
             unit, float(depth), newton_iterations=report.newton_iterations,

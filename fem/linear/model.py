@@ -25,7 +25,7 @@ from fem import compat
 from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
 from fem.evaluation.lattice import TensorField, lattice_positions, sample_centroids_mm
 from fem.mesh.volume import Volume, check_materials
-from fem.solvers import ksp, mumps_errors
+from fem.solvers import iterative, ksp, mumps_errors
 from fem.solvers.load_steps import factorisation_estimate_s
 from phantoms import interrupt
 from phantoms.errors import SceneError, SceneWarning
@@ -83,7 +83,9 @@ class FEM:
         ``frictionless`` (only the normal displacement prescribed on the footprint)
         or ``bonded`` (all components).
     solver : str
-        ``mumps`` (direct Cholesky/LDL^T, factorised once) or ``cg-gamg`` (P1/P2 only).
+        ``mumps`` (direct Cholesky/LDL^T, factorised once), or ``cg-gamg`` / ``cg-hypre``
+        (CG + algebraic multigrid with the rigid-body modes, P1/P2 only,
+        :mod:`fem.solvers.iterative`); ``auto`` is decided by the plan before the mesh.
     bottom : str
         ``clamped`` (thesis) or ``sliding`` (only ``u_y = 0``; needs both symmetry
         planes to remove the rigid motions).
@@ -99,6 +101,8 @@ class FEM:
         Global number of unknowns.
     timings : dict of str to float
         Seconds for ``assemble_s``, ``factor_s``, ``solve_s``, ``gather_s``.
+    krylov_iterations : int
+        CG iterations of the solve (0 for ``mumps``).
     """
 
     def __init__(self, volume: Volume, *, element="P2", contact="frictionless", solver="mumps",
@@ -108,10 +112,11 @@ class FEM:
         if contact not in ("frictionless", "bonded"):
             raise SceneError(f"unknown contact {contact!r}; use frictionless or bonded",
                              "FEM.Contact")
-        if solver not in ("mumps", "cg-gamg"):
-            raise SceneError(f"unknown solver {solver!r}; use mumps or cg-gamg", "FEM.Solver")
-        if solver == "cg-gamg" and element == "TH":
-            raise SceneError("solver cg-gamg needs a positive definite system: use it with "
+        if solver not in ("mumps", *iterative.AMG):
+            raise SceneError(f"unknown solver {solver!r}; use mumps, cg-gamg or cg-hypre",
+                             "FEM.Solver")
+        if solver != "mumps" and element == "TH":
+            raise SceneError(f"solver {solver} needs a positive definite system: use it with "
                              "P1 or P2, or use mumps for TH", "FEM.Solver")
         if bottom not in ("clamped", "sliding"):
             raise SceneError(f"unknown bottom condition {bottom!r}; use clamped or sliding")
@@ -125,6 +130,7 @@ class FEM:
         self.solver, self.bottom = solver, bottom
         self.comm = volume.mesh.comm
         self.timings = {}
+        self.krylov_iterations = 0
         self._user_options = dict(petsc_options or {})
         self.prefix = f"sonofem_fem{next(_prefix_counter)}_"
         start = time.perf_counter()
@@ -224,37 +230,18 @@ class FEM:
         if self.solver == "mumps":
             opts = dict(ksp.MUMPS_CHOLESKY)
         else:
-            opts = {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": 1e-10,
-                    "ksp_atol": 0.0, "ksp_max_it": 2000, "mg_levels_ksp_type": "chebyshev",
-                    "mg_levels_pc_type": "jacobi", "pc_gamg_coarse_eq_limit": 1000}
+            opts = iterative.cg_options(self.solver)
         opts.update(self._user_options)
         return opts
 
     def _rigid_body_modes(self):
-        """Near-nullspace of elasticity (3 translations, 3 rotations) for GAMG."""
-        V = self.space
-        n_owned = V.dofmap.index_map.size_local
-        x = V.tabulate_dof_coordinates()[:n_owned]
-        x = x - self.volume.bounds_mm.mean(axis=0)
-        vecs = [self.A.createVecLeft() for _ in range(6)]
-        arrays = [np.zeros((n_owned, 3)) for _ in range(6)]
-        for i in range(3):
-            arrays[i][:, i] = 1.0
-        arrays[3][:, 0], arrays[3][:, 1] = -x[:, 1], x[:, 0]
-        arrays[4][:, 1], arrays[4][:, 2] = -x[:, 2], x[:, 1]
-        arrays[5][:, 0], arrays[5][:, 2] = x[:, 2], -x[:, 0]
-        for vec, arr in zip(vecs, arrays, strict=True):
-            vec.array[:] = arr.ravel()
-        basis = vecs
-        # orthonormalise (PETSc requires an orthonormal near-nullspace basis)
-        for i, vi in enumerate(basis):
-            for vj in basis[:i]:
-                vi.axpy(-vi.dot(vj), vj)
-            vi.normalize()
-        return PETSc.NullSpace().create(vectors=basis, comm=self.comm)
+        """Near-nullspace of elasticity (3 translations, 3 rotations) for the AMG."""
+        return iterative.rigid_body_modes(self.space, self.A, self.volume.bounds_mm.mean(axis=0),
+                                          self.comm)
 
     def _make_ksp(self):
-        if self.solver == "cg-gamg":
+        if self.solver != "mumps":
+            self.A.setBlockSize(3)  # nodal coarsening: the 3 components of a node together
             self.A.setNearNullSpace(self._rigid_body_modes())
         solver, self._option_keys = ksp.make_ksp(self.comm, self.A, self.prefix, self._options())
         return solver
@@ -271,8 +258,9 @@ class FEM:
         if self._ksp is None:
             self._ksp = self._make_ksp()
             try:
+                step = "factorisation" if self.solver == "mumps" else "multigrid set-up"
                 with interrupt.uninterruptible(  # a Ctrl-C stops after it (said at once)
-                        f"the factorisation of the {self.dofs:,}-dof {self.element} system",
+                        f"the {step} of the {self.dofs:,}-dof {self.element} system",
                         factorisation_estimate_s(self.dofs)):
                     self._ksp.setUp()  # the factorisation, reused by every later solve
             except PETSc.Error as exc:
@@ -306,6 +294,8 @@ class FEM:
             guard_samples=self._reference_probe().rim_distance_mm(sample_centroids_mm(field))
             > RIM_LAYER_MM,
             point_map=getattr(self.volume, "point_map", None),
+            solver=self.solver,
+            krylov_iterations=self.krylov_iterations,
         )
 
     def _reference_probe(self):
@@ -334,14 +324,21 @@ class FEM:
                 f"the stiffness contrast and nu, or {hint}")
 
     def _check_solution(self, x):
-        reason = self._ksp.getConvergedReason()
-        if reason < 0:
-            raise FemSolverError(self._failure(f"solver did not converge (KSP reason {reason})"))
         r = self.b.duplicate()
         self.A.mult(x, r)
         r.axpy(-1.0, self.b)
         rel = r.norm() / max(self.b.norm(), 1e-300)
         self.relative_residual = float(rel)
+        reason = self._ksp.getConvergedReason()
+        if self.solver != "mumps":
+            self.krylov_iterations = int(self._ksp.getIterationNumber())
+            rtol, _, _, max_it = self._ksp.getTolerances()
+            if reason < 0 or not np.isfinite(rel):
+                raise FemSolverError(iterative.not_converged_message(
+                    f"the {self.element} linear system", self.solver, self.krylov_iterations,
+                    max_it, rel, rtol, self.dofs))
+        elif reason < 0:
+            raise FemSolverError(self._failure(f"solver did not converge (KSP reason {reason})"))
         limit = 1e-8 if self.solver == "mumps" else 1e-6
         if not np.isfinite(rel) or rel > limit:
             raise FemSolverError(self._failure(

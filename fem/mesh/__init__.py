@@ -1,5 +1,6 @@
 """The probe and the mesh: footprint, faces, symmetry, graded axes, tagged tetrahedra.
 
+- ``axes``: the graded tensor mesh's node axes (no dolfinx: the plan counts dofs)
 - ``contact_band``: mesh axes refined where the rounded face touches
 - ``grading``: graded 1-D node distributions
 - ``probe``: Probe: the footprint on the top face

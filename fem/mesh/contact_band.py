@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from fem.mesh.axes import build_axes
+from fem.mesh.axes import object_refinements as _object_refinements
 from fem.mesh.grading import Refinement, graded_axis
 from fem.mesh.probe import Probe
-from fem.mesh.volume import _object_refinements, build_axes
 from fem.presets import MeshSizes
 from phantoms.phantom import Phantom
 from phantoms.scene import Grid

@@ -43,7 +43,7 @@ from petsc4py import PETSc
 
 from fem import compat
 from fem.evaluation.deformation import FemSolverError
-from fem.solvers import mumps_errors
+from fem.solvers import iterative, mumps_errors
 from fem.solvers.load_steps import (  # noqa: F401
     NewtonFailure,
     PathReport,
@@ -131,6 +131,10 @@ class NewtonSolver:
     factor_solver : str, optional
         ``"auto"``, ``"cholmod"`` or ``"mumps"`` (:data:`FACTOR_SOLVER`); ``"cholmod"``
         falls back to MUMPS under MPI or without CHOLMOD.
+    amg : str, optional
+        ``"cg-hypre"`` or ``"cg-gamg"``: Newton-Krylov, no factorisation: GMRES on the
+        tangent preconditioned by that AMG with the rigid-body near-nullspace
+        (:func:`fem.solvers.iterative.newton_options`), rebuilt when stale as ``P`` is.
 
     Attributes
     ----------
@@ -143,7 +147,7 @@ class NewtonSolver:
     """
 
     def __init__(self, residual, tangent, u, *, max_iterations=25, rtol=RTOL,
-                 petsc_options=None, krylov=True, factor_solver=None):
+                 petsc_options=None, krylov=True, factor_solver=None, amg=None):
         petsc = compat.petsc
         self.u = u
         self.comm = u.function_space.mesh.comm
@@ -157,7 +161,8 @@ class NewtonSolver:
         # P2 tangent, 0.137 against 0.433 s) and converted into the AIJ matrix ``P`` that is
         # factorised (CHOLMOD reads AIJ; the conversion into the kept pattern took 8 ms on an
         # unfactorised matrix, 40 ms per refactorisation inside the breast frame's solve)
-        blocked = bool(krylov) and u.function_space.dofmap.index_map_bs > 1
+        krylov = bool(krylov) or bool(amg)
+        blocked = krylov and u.function_space.dofmap.index_map_bs > 1
         self.A = petsc.create_matrix(self._J, "baij") if blocked else petsc.create_matrix(self._J)
         self.x = compat.petsc_vec(u).copy()
         self.rtol = float(rtol)
@@ -175,7 +180,9 @@ class NewtonSolver:
         self.prefix = f"sonofem_newton{next(_prefix_counter)}_"
         self._reaction_norm = 0.0
         self.workspace_grown = 0  # out-of-memory factorisations redone with more workspace
-        self.factor_solver = _factor_solver(factor_solver or FACTOR_SOLVER, self.comm)
+        self.amg = amg
+        self.factor_solver = (iterative.tangent_name(amg) if amg else
+                              _factor_solver(factor_solver or FACTOR_SOLVER, self.comm))
         self._chosen_solver = self.factor_solver
         self._factor_failed = False  # the last solve failed in a CHOLMOD factorisation
         self._factor_timer = interrupt.Timer()
@@ -197,6 +204,13 @@ class NewtonSolver:
                          "ksp_atol": 0.0, "ksp_max_it": KRYLOV_MAX_ITS,
                          "ksp_gmres_restart": KRYLOV_MAX_ITS,
                          "snes_max_linear_solve_fail": 1000})
+        if amg:  # the AMG keeps no factor: P is its matrix, with the rigid-body modes
+            for key in ("pc_factor_mat_solver_type", "mat_mumps_icntl_14", "mat_cholmod_print"):
+                opts.pop(key)
+            opts.update(iterative.newton_options(amg))
+            centre = space.mesh.geometry.x[:, :3].mean(axis=0)  # (this rank's: any origin)
+            centre = self.comm.allreduce(centre, op=MPI.SUM) / self.comm.size
+            self.P.setNearNullSpace(iterative.rigid_body_modes(space, self.P, centre, self.comm))
         opts.update(petsc_options or {})
         options = PETSc.Options()
         for key, value in opts.items():
@@ -226,7 +240,8 @@ class NewtonSolver:
 
     def _announce_factor(self) -> None:
         """A Ctrl-C from now until the next callback stops after this factorisation."""
-        self._factor_timer.begin(f"the factorisation of the {self.dofs:,}-dof neo-Hookean "
+        step = "multigrid set-up" if self.amg else "factorisation"
+        self._factor_timer.begin(f"the {step} of the {self.dofs:,}-dof neo-Hookean "
                                  f"tangent ({self.factor_solver})",
                                  factorisation_estimate_s(self.dofs))
 

@@ -1,0 +1,200 @@
+"""Predicted solver memory and ``FEM.Solver "auto"``'s choice: :func:`choose_solver`.
+
+:func:`predicted_bytes` is the one memory model of the linear solvers (the plan's
+``auto`` decision, its refusal of a scene too large for the machine, ``sonofem bench``'s
+configuration filter and the organ-scale benchmarks call it):
+
+- direct (``mumps``): the MUMPS fit of ``sonofem bench`` (docs/bench-tradeoff.md),
+  ``242 MB x (dofs / 27,531)^1.32`` for P2, 1.2 x that for TH, plus :data:`RANK_BYTES`
+  per rank. The factor's fill grows faster than the dofs: 1.9 GB at 134k dofs, about
+  90 GB at 2.5M.
+- iterative (``cg-gamg``, ``cg-hypre``): :data:`ITERATIVE_BYTES_PER_DOF` (mesh, dof maps,
+  the assembled matrix and the multigrid hierarchy; linear in the dofs) plus
+  :data:`RANK_BYTES` per rank.
+
+Both count every rank: under ``mpirun`` the total is spread over the ranks (and nodes).
+No dolfinx here (the plan imports it).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from phantoms.errors import SceneError
+
+DIRECT = ("mumps",)
+"""The direct solvers of ``FEM.Solver``."""
+ITERATIVE = ("cg-gamg", "cg-hypre")
+"""The iterative solvers of ``FEM.Solver`` (conjugate gradients with algebraic multigrid);
+the first is ``auto``'s (docs/bench-fem.md, "Scalable solvers")."""
+AUTO = "auto"
+
+DIRECT_BYTES_AT_27K = 242e6
+DIRECT_EXPONENT = 1.32
+DIRECT_REFERENCE_DOFS = 27_531
+"""MUMPS's memory for a P2 system, ``242 MB x (dofs / 27,531)^1.32``: fitted to the peak
+RSS minus the imports in docs/bench-tradeoff.md (13.9k dofs 96 MB, 27.5k 242 MB, 100k
+1417 MB, 134k 1968 MB)."""
+TH_FACTOR = 1.2
+"""A Taylor-Hood system's factor against a P2 one of the same dofs."""
+ITERATIVE_BYTES_PER_DOF = 2_600.0
+"""Peak resident memory per unknown of a P2 solve by CG + AMG (mesh, function spaces,
+matrix, AMG hierarchy, solution gather), bytes: measured 2.2-2.5 kB per dof from 0.12 to
+1.1 M dofs with both AMGs (benchmarks/bench_solvers.py, docs/bench-fem.md), rounded up."""
+RANK_BYTES = 300e6
+"""Per MPI rank: Python, dolfinx, PETSc and the scene (measured 250-290 MB before the mesh)."""
+
+DIRECT_FRACTION = 0.4
+"""``auto`` keeps the direct solver while its predicted memory is at most this fraction of
+the available memory (the MUMPS fit is within 10 % at the sizes measured, its workspace
+may double on a retry (ICNTL(14)), and other processes share the machine)."""
+MEMORY_FRACTION = 0.7
+"""Most of the available memory any solver may be predicted to use; beyond it the scene
+is refused before the mesh."""
+
+
+def predicted_bytes(dofs: int, element: str = "P2", solver: str = "mumps",
+                    ranks: int = 1) -> float:
+    """Predicted peak memory of a linear solve over all ranks, bytes.
+
+    Parameters
+    ----------
+    dofs : int
+        Global unknowns.
+    element : str
+        ``P1``, ``P2`` or ``TH``.
+    solver : str
+        ``mumps``, ``cg-gamg`` or ``cg-hypre``.
+    ranks : int
+        MPI ranks (each adds :data:`RANK_BYTES`).
+
+    Returns
+    -------
+    float
+        Bytes, summed over the ranks.
+    """
+    base = RANK_BYTES * max(int(ranks), 1)
+    if solver in ITERATIVE:
+        return base + ITERATIVE_BYTES_PER_DOF * float(dofs)
+    if solver not in DIRECT:
+        raise ValueError(f"no memory model for solver {solver!r}")
+    factor = DIRECT_BYTES_AT_27K * (float(dofs) / DIRECT_REFERENCE_DOFS) ** DIRECT_EXPONENT
+    return base + factor * (TH_FACTOR if element == "TH" else 1.0)
+
+
+def available_bytes() -> float:
+    """``MemAvailable`` of this node (``/proc/meminfo``), bytes; inf when unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    return math.inf
+
+
+def ranks_per_node(ranks: int) -> int:
+    """MPI ranks on this node: Open MPI's or MPICH's local size, else all ``ranks``."""
+    for key in ("OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS", "MV2_COMM_WORLD_LOCAL_SIZE"):
+        value = os.environ.get(key, "")
+        if value.isdigit() and int(value) > 0:
+            return min(int(value), max(int(ranks), 1))
+    return max(int(ranks), 1)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The solver ``auto`` (or the scene) chose, and why.
+
+    Attributes
+    ----------
+    solver : str
+        ``mumps``, ``cg-gamg`` or ``cg-hypre``.
+    reason : str
+        One line with the figures (dofs, GB predicted, GB available).
+    predicted_gb : float
+        The chosen solver's predicted memory over all ranks, GB.
+    available_gb : float
+        The memory of the ranks' nodes, GB (``MemAvailable`` x nodes).
+    """
+
+    solver: str
+    reason: str
+    predicted_gb: float
+    available_gb: float
+
+
+def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int = 1,
+                  available: float | None = None, direct_ok: bool = True,
+                  what: str = "the linear system") -> Decision:
+    """``FEM.Solver``'s value for a system of ``dofs``: ``auto`` decided from the memory.
+
+    ``auto`` keeps the direct solver while its predicted memory is at most
+    :data:`DIRECT_FRACTION` of the available memory (and ``direct_ok``), else takes the
+    first of :data:`ITERATIVE`. Any solver predicted above :data:`MEMORY_FRACTION` of it
+    is refused, naming the figures and how many ranks (nodes) it would need.
+
+    Parameters
+    ----------
+    dofs : int
+    element : str
+        ``P1``, ``P2`` or ``TH`` (TH has no iterative route: the direct one, or refused).
+    requested : str
+        ``auto`` or a solver name.
+    ranks : int
+        MPI ranks of the run.
+    available : float, optional
+        Bytes available per node (default :func:`available_bytes`).
+    direct_ok : bool
+        False when the direct solver is out anyway (a tangent above
+        :data:`fem.solvers.limits.MAX_DIRECT_DOFS`).
+    what : str
+        The system, for the messages.
+
+    Raises
+    ------
+    phantoms.SceneError
+        ``FEM.Solver``: the scene does not fit the machine (before the mesh).
+    """
+    ranks = max(int(ranks), 1)
+    per_node = available_bytes() if available is None else float(available)
+    nodes = math.ceil(ranks / ranks_per_node(ranks))
+    budget = per_node * nodes
+    gb = 1e-9
+    direct = predicted_bytes(dofs, element, DIRECT[0], ranks)
+    iterative = ITERATIVE[0] if requested == AUTO else requested
+    where = (f"{budget * gb:.1f} GB available ({nodes} node{'s' * (nodes > 1)}, "
+             f"{ranks} rank{'s' * (ranks > 1)})")
+    if requested == AUTO:
+        if direct_ok and direct <= DIRECT_FRACTION * budget:
+            return Decision(DIRECT[0], f"auto: {dofs:,} {element} dofs, direct (mumps) "
+                            f"predicted {direct * gb:.1f} GB <= {DIRECT_FRACTION:g} x {where}",
+                            direct * gb, budget * gb)
+        if element == "TH":
+            raise SceneError(
+                f"{what}: {dofs:,} TH dofs need about {direct * gb:.1f} GB with the direct "
+                f"solver (the only one for TH), more than {DIRECT_FRACTION:g} x {where}; use "
+                'FEM.Element "P2" (nu < 0.5) with an iterative solver, a coarser FEM.Preset '
+                "or a larger FEM.Resolution, or more nodes", "FEM.Solver")
+    need = predicted_bytes(dofs, element, iterative if requested == AUTO else requested, ranks)
+    if need > MEMORY_FRACTION * budget:
+        per_rank = need / ranks
+        nodes_needed = max(math.ceil(need / (MEMORY_FRACTION * per_node)), nodes + 1)
+        ranks_needed = nodes_needed * ranks_per_node(ranks)
+        name = iterative if requested == AUTO else requested
+        raise SceneError(
+            f"{what}: {dofs:,} {element} dofs need about {need * gb:.1f} GB with solver {name} "
+            f"({per_rank * gb:.1f} GB per rank), more than {MEMORY_FRACTION:g} x {where}; it "
+            f"needs about {nodes_needed} nodes like this one ({ranks_needed} ranks: mpirun -n "
+            f"{ranks_needed} with a hostfile), or a coarser FEM.Preset or larger "
+            "FEM.Resolution", "FEM.Solver")
+    if requested != AUTO:
+        return Decision(requested, f"FEM.Solver {requested}: {dofs:,} {element} dofs, "
+                        f"predicted {need * gb:.1f} GB of {where}", need * gb, budget * gb)
+    why = (f"direct (mumps) predicted {direct * gb:.1f} GB > {DIRECT_FRACTION:g} x {where}"
+           if direct_ok else "too large for a direct factorisation")
+    return Decision(iterative, f"auto: {dofs:,} {element} dofs, {why}: iterative {iterative} "
+                    f"(predicted {need * gb:.1f} GB)", need * gb, budget * gb)
