@@ -91,20 +91,27 @@ class PodRoute:
 
 
 class _Timed:
-    """``displacement_at`` with its time summed (the field at the scatterers)."""
+    """A callable with its time summed (the field at the scatterers)."""
 
-    def __init__(self, deformation):
-        self.deformation, self.seconds = deformation, 0.0
+    def __init__(self, function):
+        self.function, self.seconds = function, 0.0
 
-    def __call__(self, points):
+    def __call__(self, *args):
         start = time.perf_counter()
-        out = self.deformation.displacement_at(points)
+        out = self.function(*args)
         self.seconds += time.perf_counter() - start
         return out
 
 
 def timed_frame(scene, response, centre, depth, route=None):
-    """(frame, parts in s): weights, field, rest of steps 2-5, B-mode."""
+    """(parts in s, scatterers kept) of one frame, and its steps 2-5 the way before.
+
+    Parts: interpolation weights, the field (at the scatterers that can land,
+    ``ReducedDeformation.landing``), the rest of steps 2-5
+    (``sonofem.realtime_reduced.deformed_scatterers``), B-mode; then, paired, the field
+    and the rest through ``scatterers.deformed_frame`` (the field at every scatterer of
+    the zone grown by the global bound on ``|u|``, generated per frame).
+    """
     import imaging
     import scatterers
     from sonofem.realtime import zone_at
@@ -113,17 +120,27 @@ def timed_frame(scene, response, centre, depth, route=None):
     zone = zone_at(scene, centre)
     dfm = (route or response).deformation(centre, depth)
     t_w = time.perf_counter() - start
-    field = _Timed(dfm)
+    field = _Timed(dfm.landing)
+    timed = replace(dfm)
+    object.__setattr__(timed, "landing", field)
     start = time.perf_counter()
-    scat, zone_def = scatterers.deformed_frame(scene.grid, zone, field, dfm.max_abs_displacement_mm,
-                                               weight=scene.phantom.weight)
+    scat, zone_def = realtime_reduced.deformed_scatterers(scene, zone, timed)
     probe = scat.in_probe_frame(zone_def)
     t_s = time.perf_counter() - start
     start = time.perf_counter()
     imaging.simulate_bmode(probe, scat.amplitudes, width_mm=zone.width_mm, depth_mm=zone.depth_mm,
                            settings=scene.imaging)
     t_b = time.perf_counter() - start
-    return (t_w, field.seconds, t_s - field.seconds, t_b), len(scat.positions_mm)
+    before = _Timed(dfm.displacement_at)
+    start = time.perf_counter()
+    old, old_zone = scatterers.deformed_frame(scene.grid, zone, before, dfm.max_abs_displacement_mm,
+                                              weight=scene.phantom.weight)
+    old.in_probe_frame(old_zone)
+    t_old = time.perf_counter() - start
+    if len(old) != len(scat):
+        raise AssertionError(f"steps 2-5 differ: {len(scat)} scatterers against {len(old)}")
+    return (t_w, field.seconds, t_s - field.seconds, t_b, before.seconds,
+            t_old - before.seconds), len(scat)
 
 
 def full_frame(scene, centre, depth):
@@ -149,6 +166,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=26)
     ap.add_argument("--budget-s", type=float, default=3600.0,
                     help="training time budget, s (the module's default is 600 s)")
+    ap.add_argument("--cache-dir", default=None,
+                    help="keep the trained response in this folder (default: a temporary one; "
+                         "a second run with the same settings and code reads it)")
     args = ap.parse_args(argv)
 
     scene = phantoms.load_scene(args.scene)
@@ -159,6 +179,7 @@ def main(argv=None):
     print(f"# {platform.node()} {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}, "
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     with tempfile.TemporaryDirectory() as tmp:
+        tmp = args.cache_dir or tmp
         start = time.perf_counter()
         response = reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
                                     spacing_mm=args.spacing, order=tuple(args.order.split(",")),
@@ -201,14 +222,15 @@ def main(argv=None):
             print(f"| {s:+.3f} | {d:.3f} | {t_full:.1f} | {name} | "
                   f"{1e3 * r['max_position_mm']:.1f} | "
                   f"{100 * r['force_rel']:.3f} | {100 * r['differing_fraction']:.2f} |", flush=True)
-    for name in ("2 snapshots", "1 POD"):
+    for name in ("2 snapshots", "1 POD") if rows else ():
         rs = [r for n, r in rows if n == name]
         print(f"route {name}: max over poses {1e3 * max(r['max_position_mm'] for r in rs):.1f} um, "
               f"{100 * max(r['force_rel'] for r in rs):.3f} % force, "
               f"{100 * max(r['differing_fraction'] for r in rs):.2f} % scatterers differing")
 
     print("\n| online frame, median ms | weights | field at scatterers | rest of steps 2-5 | "
-          "B-mode | total | scatterers |\n|---|---:|---:|---:|---:|---:|---:|")
+          "B-mode | total | scatterers | before: field | before: rest of steps 2-5 | "
+          "before: total |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     poses = [(float(rng.uniform(s_lo, s_hi)), float(rng.uniform(switch, args.max_depth)))
              for _ in range(args.frames)]
     shallow = []
@@ -226,10 +248,12 @@ def main(argv=None):
             p, n = timed_frame(scene, response, response.centre_of(s), d, route)
             parts.append(p)
             counts.append(n)
-        med = 1e3 * np.median(np.array(parts), axis=0)
-        tot = 1e3 * np.median(np.array(parts).sum(1))
+        a = np.array(parts)
+        med = 1e3 * np.median(a, axis=0)
+        tot = 1e3 * np.median(a[:, :4].sum(1))
+        old = 1e3 * np.median(a[:, [0, 3, 4, 5]].sum(1))
         print(f"| {name} | {med[0]:.2f} | {med[1]:.2f} | {med[2]:.2f} | {med[3]:.2f} | {tot:.1f} | "
-              f"{int(np.median(counts))} |")
+              f"{int(np.median(counts))} | {med[4]:.2f} | {med[5]:.2f} | {old:.1f} |")
     print(f"# load at the end {os.getloadavg()[0]:.1f}")
 
 

@@ -178,20 +178,15 @@ def _cmd_sweep(args) -> int:
                                allow_large=args.allow_large)
         progress(f"probe path of {len(positions)} positions at {depth:g} mm "
                  "(precomputed probe response, cached)")
-        from fem.plan import make_plan
+        from sonofem import realtime_reduced
 
-        response = None
-        if scene.fem.model == "neo-hookean" and depth > 0:  # issue 26: the reduced response
-            from sonofem import realtime_reduced
-
-            if rank == 0:
-                print("sonofem: FEM.Model neo-hookean: --path uses the precomputed neo-Hookean "
-                      "response (fem.reduced: trained once, cached)", file=sys.stderr)
+        response = None  # FEM.Model's rule, auto's at the path's depth (issue 26)
+        reduced, note = realtime_reduced.path_model(scene, depth, comm)
+        if rank == 0 and note:
+            print(f"sonofem: {note}", file=sys.stderr)
+        if reduced:
             response = realtime._rank_zero_first(comm, lambda: realtime_reduced.reduced_response(
                 scene, positions, max_depth_mm=depth, progress=progress))
-        elif rank == 0 and depth > 0:  # the plan says when --path is not the asked model
-            for note in make_plan(scene, kind="path").notes:
-                print(f"sonofem: {note}", file=sys.stderr)
         # the response is serial (rank 0 builds it, the others read its cache); the frames
         # are shared among the ranks
         frames = realtime.probe_path_frames(scene, positions, depth, response=response,

@@ -303,7 +303,8 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float, *, unit=None
     return image_frame(scene, zone, deformation, depth_mm, force, timings)
 
 
-def image_frame(scene: Scene, zone, deformation, depth_mm: float, force_n, timings) -> Frame:
+def image_frame(scene: Scene, zone, deformation, depth_mm: float, force_n, timings, *,
+                deformed=None) -> Frame:
     """Thesis steps 2-5 of a real-time frame: scatterers of the moved zone, B-mode.
 
     Parameters
@@ -319,14 +320,20 @@ def image_frame(scene: Scene, zone, deformation, depth_mm: float, force_n, timin
         The frame's force, N.
     timings : dict
         Stage times so far (s); ``scatterers`` and ``bmode`` are added.
+    deformed : (Scatterers, AcquisitionZone), optional
+        Steps 2-5 already made by the caller (the reduced response's own update,
+        :func:`sonofem.realtime_reduced.deformed_scatterers`; its time is in
+        ``timings["scatterers"]``); default :func:`scatterers.deformed_frame`.
 
     Returns
     -------
     sonofem.pipeline.Frame
     """
-    start = time.perf_counter()
+    start = time.perf_counter() - timings.get("scatterers", 0.0)
     weight = scene.phantom.weight
-    if deformation is not None:
+    if deformed is not None:
+        scat, zone_def = deformed
+    elif deformation is not None:
         scat, zone_def = scatterers.deformed_frame(
             scene.grid, zone, deformation.displacement_at, deformation.max_abs_displacement_mm,
             weight=weight,

@@ -160,8 +160,9 @@ def expected(cell: Cell) -> Outcome:
       ``fem.solvers.limits.MAX_DIRECT_DOFS``; aligned it has 488,835 and runs;
     - ``auto`` is linear where the neo-Hookean model cannot go (contact, turned or tilted)
       and neo-Hookean at :data:`DEPTH_MM` elsewhere (compression 0.207 > 0.07); ``--path``
-      keeps the linear probe response under ``auto`` and ``linear`` and slides the
-      precomputed neo-Hookean response (fem/reduced) under ``neo-hookean``.
+      keeps the linear probe response under ``linear`` (and ``auto`` where the neo-Hookean
+      model cannot go) and slides the precomputed neo-Hookean response (fem/reduced) under
+      ``neo-hookean`` and ``auto`` (the same compression at the path's depth).
     """
     tilted = cell.pose in ("rocked", "rocked-turned")
     aligned = cell.pose == "aligned"
@@ -185,7 +186,8 @@ def expected(cell: Cell) -> Outcome:
         return Outcome(tuple(dict.fromkeys(refused)))
     if cell.command == "bench":
         return Outcome(fem_model=None)
-    if cell.command == "sweep-path" and cell.model == "neo-hookean":
+    if cell.command == "sweep-path" and (cell.model == "neo-hookean"
+                                         or (cell.model == "auto" and aligned)):
         return Outcome(fem_model="neo-hookean")  # the precomputed neo-Hookean response
     if cell.command == "sweep-path" or cell.model == "linear":
         return Outcome(fem_model="linear")

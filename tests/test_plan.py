@@ -53,10 +53,13 @@ def test_routes_of_the_model_settings():
     p1 = plan_of(Element="P1")
     assert (p1.route, p1.element.value) == ("linear", "P1")
     assert "uses P2 displacement (or TH), not P1" in p1.keep_linear
-    # a real-time probe path is the linear response, and says so for auto
+    # a real-time probe path: auto takes the precomputed neo-Hookean response past the linear
+    # range (decided at run time, sonofem.realtime_reduced.path_model), linear is linear
     path = plan_of(kind="path")
-    assert path.route == "realtime" and "--path keeps the linear model" in path.notes[0]
-    assert plan_of(kind="path", Model="linear").notes == ()
+    assert (path.route, path.model.value) == ("realtime", "auto")  # fem.reduced past the range
+    assert "precomputed neo-Hookean response" in path.model.reason
+    assert plan_of(kind="path", Model="linear").model.value == "linear"
+    assert plan_of(kind="path", rotation=TURN_30, Symmetry=False).model.value == "linear"
     assert plan_of(0.0).route == "none"  # no load: the probe rests on the surface, no mesh
 
 

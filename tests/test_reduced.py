@@ -118,6 +118,50 @@ def test_frames_at_training_poses_are_the_training_solves(response):
     assert realtime_reduced.compare_frames(frame, full)["max_position_mm"] < 0.02
 
 
+def test_frame_scatterers_are_those_of_deformed_frame(response):
+    # the reduced frame's own steps 2-5 (the field only where a scatterer can land, on the
+    # response's region scatterers) against scatterers.deformed_frame (every scatterer of
+    # the zone grown by the global bound, generated per frame) with the same field: the
+    # same scatterers, positions to round-off (the stencil is summed per lattice node
+    # first), amplitudes equal; neo-Hookean poses and one below auto's switch depth
+    import scatterers
+
+    scene = small_scene()
+    for s, d in ((-0.73, 1.31), (0.18, 0.9), (0.95, 1.5), (0.3, 0.2)):
+        centre = response.centre_of(s)
+        zone = realtime.zone_at(scene, centre)
+        dfm = response.deformation(centre, d)
+        ours, zone_ours = realtime_reduced.deformed_scatterers(scene, zone, dfm)
+        ref, zone_ref = scatterers.deformed_frame(scene.grid, zone, dfm.displacement_at,
+                                                  dfm.max_abs_displacement_mm,
+                                                  weight=scene.phantom.weight)
+        np.testing.assert_array_equal(zone_ours.position_mm, zone_ref.position_mm)
+        a, b = np.lexsort(ours.identity.T), np.lexsort(ref.identity.T)
+        assert len(ours) == len(ref) > 400
+        np.testing.assert_array_equal(ours.identity[a], ref.identity[b])
+        np.testing.assert_allclose(ours.positions_mm[a], ref.positions_mm[b], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(ours.amplitudes[a], ref.amplitudes[b])
+
+
+def test_mirrored_slides_are_the_trained_ones(response):
+    # the small scene is symmetric about the footprint's lateral plane: the module's
+    # response took slide +1 mm as the mirror image of -1 mm; trained on its own it is the
+    # same to float32 (measured 0.0 mm: the mesh rule is mirror-symmetric)
+    from fem.reduced.train import mirror_plane
+
+    scene = small_scene()
+    assert mirror_plane(scene)
+    alone = train(scene, [1.0], MAX_DEPTH_MM, depth_step_mm=0.25, spacing_mm=0.25,
+                  validate=False, progress=lambda text: None)
+    D = len(response.depths_mm)
+    assert alone.nonlinear.shape[:3] == response.nonlinear.shape[:3]
+    np.testing.assert_allclose(alone.nonlinear[..., 1:, :], response.nonlinear[..., 2 * D + 1:, :],
+                               rtol=0, atol=1e-5)
+    np.testing.assert_allclose(alone.linear_unit[..., 0, :], response.linear_unit[..., 2, :],
+                               rtol=0, atol=1e-6)
+    np.testing.assert_allclose(alone.force_n[0], response.force_n[2], rtol=1e-9)
+
+
 def test_poses_outside_the_envelope_are_refused(response):
     scene = small_scene()
     with pytest.raises(SceneError, match=r"slide 1.5 mm is outside the -1 \.\. 1 mm"):
@@ -202,19 +246,25 @@ def _cli(*args, cache):
                           capture_output=True, text=True, cwd=ROOT, env=env)
 
 
-def test_cli_path_with_the_neo_hookean_model_uses_the_reduced_response(tmp_path):
-    # FEM.Model neo-hookean: sweep --path trains the reduced response (one slide here: a
-    # training node, so the frame is that training solve) and frame.h5 says so
+@pytest.mark.parametrize("model", ["neo-hookean", None])
+def test_cli_path_with_the_neo_hookean_model_uses_the_reduced_response(tmp_path, model):
+    # FEM.Model neo-hookean, or auto (no key) at 1 mm, where the linear solution compresses
+    # 0.207 > 0.07 (tests/test_auto_model.py): sweep --path trains the reduced response
+    # (one slide here: a training node, so the frame is that training solve), says so in
+    # one line, and frame.h5 says so
     import json
 
     import h5py
 
     scene = tmp_path / "small.json"
-    scene.write_text(json.dumps(small(1.0, Model="neo-hookean")))
+    scene.write_text(json.dumps(small(1.0, **({"Model": model} if model else {}))))
     res = _cli("sweep", scene, "--path", "0", "--depths", "1", "-o", tmp_path / "out",
                cache=tmp_path / "cache")
     assert res.returncode == 0, res.stderr
-    assert "--path uses the precomputed neo-Hookean response" in res.stderr
+    lines = [t for t in res.stderr.splitlines() if "FEM.Model" in t]
+    assert len(lines) == 1 and "--path uses the precomputed neo-Hookean response" in lines[0]
+    if model is None:
+        assert "linear solution at 1 mm is out of its range" in lines[0]
     assert "training path 1/1" in res.stderr
     with h5py.File(tmp_path / "out" / "frame_000.h5") as h5:
         assert h5.attrs["fem_model"] == "neo-hookean"
@@ -225,6 +275,27 @@ def test_cli_path_with_the_neo_hookean_model_uses_the_reduced_response(tmp_path)
     full = pipeline.simulate(ph.parse_scene(small(1.0, Model="neo-hookean")), depth_mm=1.0)
     assert force == pytest.approx(full.force_n, rel=1e-3)
     assert len(list((tmp_path / "cache").glob("reduced_response_*.h5"))) == 1
+
+
+def test_cli_path_under_auto_in_the_linear_range_keeps_the_linear_response(tmp_path):
+    # auto at 0.05 mm: the linear compression 0.0085 stays under 0.07 (tests/test_auto_model.py),
+    # so the exact linear probe response, said in one line, nothing trained
+    import json
+
+    import h5py
+
+    scene = tmp_path / "small.json"
+    scene.write_text(json.dumps(small(0.05)))
+    res = _cli("sweep", scene, "--path", "0", "--depths", "0.05", "-o", tmp_path / "out",
+               cache=tmp_path / "cache")
+    assert res.returncode == 0, res.stderr
+    lines = [t for t in res.stderr.splitlines() if "FEM.Model" in t]
+    assert lines == ["sonofem: FEM.Model auto: the linear solution at 0.05 mm stays in its "
+                     "range at the scene's position: --path uses the exact linear probe "
+                     "response"], res.stderr
+    with h5py.File(tmp_path / "out" / "frame_000.h5") as h5:
+        assert h5.attrs["fem_model"] == "linear"
+    assert not list((tmp_path / "cache").glob("reduced_response_*.h5"))
 
 
 def test_cli_path_of_centres_is_refused_for_the_reduced_response(tmp_path):

@@ -136,6 +136,44 @@ class ReducedDeformation(GradientFromDisplacement):
                         self._weights, out)
         return out
 
+    def landing(self, points_mm, lo_mm, hi_mm) -> tuple[np.ndarray, np.ndarray]:
+        """The points that can land in a box, and their displacement (the frame's field).
+
+        A point is left out only when it cannot reach the box: its distance to the box
+        along an axis exceeds the bound of ``|u|`` on that axis in its lattice block
+        (:meth:`ReducedResponse.block_bounds`). The field of the others is
+        :meth:`displacement_at`'s, bit for bit; points off the lattice are left out
+        (:meth:`displacement_at` gives them NaN).
+
+        Parameters
+        ----------
+        points_mm : (N, 3) float64
+            Reference points, world mm.
+        lo_mm, hi_mm : (3,) float
+            The box (e.g. the deformed zone's bounding box), world mm.
+
+        Returns
+        -------
+        index : (M,) ndarray of int64
+            Rows of ``points_mm`` that can land, increasing.
+        u : (M, 3) ndarray of float64
+            Their displacement, mm.
+        """
+        p = np.ascontiguousarray(points_mm, dtype=np.float64).reshape(-1, 3)
+        shift = np.array([self.centre_xz_mm[0], 0.0, self.centre_xz_mm[1]])
+        lo = np.asarray(lo_mm, float) - shift
+        hi = np.asarray(hi_mm, float) - shift
+        r = self.response
+        bounds = r.block_bounds(self._values, self._snaps, self._weights)
+        index = np.empty(len(p), np.int64)
+        out = np.empty((len(p), 3))
+        with r._work_lock:
+            node_value, stamp, frame = r._work(self._values)
+            n = _kernel().landing(self._values, r.origin_mm, 1.0 / r.step_mm, r.BLOCK, bounds,
+                                  p, shift, lo, hi, self._snaps, self._weights, node_value,
+                                  stamp, frame, index, out)
+        return index[:n], out[:n]
+
     @property
     def file_attrs(self) -> dict:
         """What ``frame.h5`` records of this deformation (:mod:`sonofem.frame_io`).
@@ -225,6 +263,11 @@ class ReducedResponse:
     is_reduced = True
     """Marks this response for :func:`sonofem.realtime.frame_at`."""
 
+    BLOCK = 4
+    """Lattice cells per block (per axis) of :meth:`block_bounds`: 1 mm at the 0.25 mm
+    spacing. Thesis homogeneous scene, 4.5 mm: the frame's field is evaluated at about
+    1.2x the scatterers kept, against 5x with the global bound (docs/bench-realtime.md)."""
+
     ARRAYS = ("slides_mm", "depths_mm", "origin_mm", "step_mm", "nonlinear", "linear_unit",
               "force_n", "stiffness_n_per_mm", "switch_depth_mm", "max_abs_mm",
               "max_abs_linear_mm")
@@ -309,6 +352,42 @@ class ReducedResponse:
             self, depth, centre, "neo-hookean, reduced", "neo-hookean", force, umax,
             self.error_bound_mm, self.force_error_rel, snaps.astype(np.int64),
             np.ascontiguousarray(weights), self.nonlinear)
+
+    def block_bounds(self, values, snaps, weights) -> np.ndarray:
+        """(b0, b1, b2, 3) bound of ``|u|`` per axis in each lattice block, mm.
+
+        ``sum_k |weights_k| max_block |values[..., snaps_k, :]|``: the per-snapshot block
+        maxima (:func:`fem.reduced.kernel.block_maxima`, computed once per snapshot array
+        and kept) weighted by the stencil. A trilinear value in a block is at most its
+        nodes' maximum, so this bounds the interpolated field there.
+        """
+        blocks = self.__dict__.setdefault("_block_maxima", {})
+        which = ("nonlinear" if values is self.nonlinear else
+                 "linear" if values is self.linear_unit else id(values))
+        if which not in blocks:
+            n = np.array(values.shape[:3])
+            nb = np.maximum(-(-(n - 1) // self.BLOCK), 1)
+            m = np.empty((*nb, values.shape[3], 3), np.float32)
+            _kernel().block_maxima(values, self.BLOCK, m)
+            blocks[which] = np.ascontiguousarray(np.moveaxis(m, 3, 0))  # (S, b0, b1, b2, 3)
+        m = blocks[which]
+        return np.tensordot(np.abs(np.asarray(weights, float)), m[snaps], axes=1)
+
+    @property
+    def _work_lock(self):
+        import threading
+
+        return self.__dict__.setdefault("_lock", threading.Lock())
+
+    def _work(self, values):
+        """Work arrays of :func:`fem.reduced.kernel.landing` for a lattice, and a new stamp."""
+        work = self.__dict__.setdefault("_landing_work", {})
+        shape = values.shape[:3]
+        if work.get("shape") != shape:
+            work.update(shape=shape, value=np.empty((*shape, 3)),
+                        stamp=np.zeros(shape, np.int64), frame=0)
+        work["frame"] += 1
+        return work["value"], work["stamp"], work["frame"]
 
     # -- storage ---------------------------------------------------------------------------
 

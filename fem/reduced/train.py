@@ -63,6 +63,32 @@ def _lateral_axis(scene: Scene) -> int:
     return int(np.argmax(np.abs(scene.zone.lateral_direction)))
 
 
+def mirror_plane(scene: Scene) -> bool:
+    """Whether the scene is mirror-symmetric about the lateral plane through its footprint.
+
+    Then the response at slide ``+s`` is the mirror image of the one at ``-s``
+    (:func:`fem.mesh.symmetry.detect_symmetry`: the block centred on the plane, every
+    object symmetric about it), and :func:`train` solves one of the two.
+    """
+    from fem import presets
+    from fem.mesh.probe import Probe
+    from fem.mesh.symmetry import detect_symmetry
+
+    probe = Probe.from_zone(scene.zone, scene.grid, presets.resolve(scene.fem).footprint_mm)
+    return bool(detect_symmetry(scene, probe)[0 if _lateral_axis(scene) == 0 else 1])
+
+
+def _mirrored(snapshot: np.ndarray, axis: int) -> np.ndarray:
+    """A probe-frame lattice field (n0, n1, n2, 3) mirrored about the lateral plane ``axis``.
+
+    The lattice is symmetric about the footprint centre (:func:`lattice_box`): node ``i``
+    maps to ``n - 1 - i`` and the lateral component changes sign.
+    """
+    out = np.flip(snapshot, axis=axis).copy()
+    out[..., axis] *= -1.0
+    return out
+
+
 def training_grid(slides_mm, max_depth_mm: float, depth_step_mm: float):
     """(slides, depths) of the training grid; depths from 0 to the maximum, mm."""
     s = np.unique(np.asarray(slides_mm, float))
@@ -178,15 +204,18 @@ def description(scene: Scene, slides, depths, spacing_mm, validate: bool) -> dic
 
 
 def estimate(scene: Scene, slides, depths, spacing_mm, margin_mm, validate=True, *,
-             dofs: int, seconds_per_path: float) -> dict:
+             dofs: int, seconds_per_path: float, mirrored: int = 0) -> dict:
     """Expected cost of :func:`train`: seconds, peak bytes, disk bytes, paths, lattice.
 
     ``seconds_per_path``: the first training path's measured time (the costliest kind:
-    off the mirror plane), so the estimate follows the machine's load.
+    off the mirror plane), so the estimate follows the machine's load. ``mirrored``:
+    slides taken as mirror images (no path; as many validation paths fewer, about).
     """
     origin, step, shape = lattice_box(scene, depths[-1], margin_mm, spacing_mm)
     n = int(np.prod(shape))
-    paths = len(slides) + (max(len(slides) - 1, 0) if validate else 0)
+    paths = len(slides) - mirrored
+    if validate:
+        paths += max(len(slides) - 1 - mirrored, 0)
     snap = n * 3 * 4
     disk = snap * (len(slides) * len(depths) + len(slides))
     seconds = paths * float(seconds_per_path)
@@ -197,7 +226,7 @@ def estimate(scene: Scene, slides, depths, spacing_mm, margin_mm, validate=True,
 
 def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
           spacing_mm=0.25, order=("cubic", "cubic"), validate=True, progress=None,
-          comm=MPI.COMM_SELF, budget=None) -> ReducedResponse:
+          comm=MPI.COMM_SELF, budget=None, mirror=None) -> ReducedResponse:
     """Train the reduced response of ``scene`` over slides x depths.
 
     Parameters
@@ -222,6 +251,10 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
         The solves run on it (every rank gets the same response).
     budget : dict, optional
         ``seconds`` and ``bytes`` (default :data:`DEFAULT_BUDGET`): refused above.
+    mirror : bool, optional
+        Take the slide ``+s`` as the mirror image of ``-s`` (and validate one side) when the
+        scene is symmetric about the lateral plane (:func:`mirror_plane`); default: when it
+        is. False: solve every slide.
 
     Returns
     -------
@@ -245,6 +278,13 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
         c[0 if lat == 0 else 1] += s
         return (float(c[0]), float(c[1]))
 
+    mirror = mirror_plane(scene) if mirror is None else bool(mirror)
+    source = {}  # slide index -> the index of its mirror image, solved instead
+    if mirror:
+        for i, s in enumerate(slides):
+            j = np.flatnonzero(np.abs(slides + s) <= 1e-9)
+            if s > 1e-9 and j.size:
+                source[i] = int(j[0])
     # the first training path (the slide farthest from the zone's position: no lateral
     # mirror plane, the costliest) gives the lattice margins and times the estimate
     first = int(np.argmax(np.abs(slides)))
@@ -257,8 +297,11 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
     umax = np.nanmax(np.abs(_sample(path_f[-1], probe_box, centre(slides[first]))), axis=0)
     margin = 1.2 * umax + 2 * h
     est = estimate(scene, slides, depths, spacing_mm, margin, validate, dofs=dofs,
-                   seconds_per_path=t_first)
+                   seconds_per_path=t_first, mirrored=len(source))
     budget = {**DEFAULT_BUDGET, **(budget or {})}
+    if source:
+        say(f"reduced response: the scene is mirror-symmetric about the probe's lateral plane: "
+            f"{len(source)} of the {len(slides)} slides are the mirror images of others")
     say(f"reduced response: {len(slides)} slides x {len(depths) - 1} depths, "
         f"{est['paths']} load paths of {est['dofs']:,} dofs (the first took {t_first:.1f} s), "
         f"lattice {'x'.join(map(str, est['lattice']))}: estimated {est['seconds']:.0f} s, "
@@ -281,6 +324,16 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
     for i, s in enumerate(slides):
         t0 = time.perf_counter()
         c = centre(s)
+        if i in source:  # the mirror image of a slide already solved (sorted: -s first)
+            k = source[i]
+            axis = 0 if lat == 0 else 2
+            linear_unit[..., i, :] = _mirrored(linear_unit[..., k, :], axis)
+            for j in range(1, D):
+                nonlinear[..., i * D + j, :] = _mirrored(nonlinear[..., k * D + j, :], axis)
+            stiffness[i], switch[i], force[i] = stiffness[k], switch[k], force[k]
+            say(f"reduced response: training path {i + 1}/{S} (slide {s:+.3g} mm): the mirror "
+                f"image of slide {slides[k]:+.3g} mm")
+            continue
         if i == first:
             unit, path = unit_f, path_f
             t0 -= t_first
@@ -309,7 +362,8 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
     response.timings["train_s"] = time.perf_counter() - start
     if validate and S > 1:
         t0 = time.perf_counter()
-        err_u, err_f = validation_errors(scene, response, comm=comm, say=say)
+        err_u, err_f = validation_errors(scene, response, comm=comm, say=say,
+                                         one_side=bool(source))
         response.error_bound_mm, response.force_error_rel = err_u, err_f
         response.timings["validate_s"] = time.perf_counter() - t0
     response.timings["total_s"] = time.perf_counter() - start
@@ -323,12 +377,14 @@ def validation_poses(response: ReducedResponse):
 
 
 def validation_errors(scene: Scene, response: ReducedResponse, *, comm=MPI.COMM_SELF,
-                      say=None, rng_seed=0):
+                      say=None, rng_seed=0, one_side=False):
     """Largest displacement (mm) and relative force error at the validation poses.
 
     Displacements are compared at :data:`VALIDATION_POINTS` random points of the
     lattice box (those in the block), against full solves of the same model and mesh
-    rule at the midpoint slides and depths.
+    rule at the midpoint slides and depths. ``one_side``: the response is mirrored about
+    slide 0 (:func:`mirror_plane`), so a midpoint ``+m`` whose mirror ``-m`` is validated
+    is skipped (its errors are the mirror image of those at ``-m``).
     """
     rng = np.random.default_rng(rng_seed)
     shape = np.array(response.nonlinear.shape[:3])
@@ -336,6 +392,8 @@ def validation_errors(scene: Scene, response: ReducedResponse, *, comm=MPI.COMM_
     hi = lo + response.step_mm * (shape - 1)
     pts = lo + (hi - lo) * rng.random((VALIDATION_POINTS, 3))
     mids, depths = validation_poses(response)
+    if one_side:
+        mids = np.array([m for m in mids if m <= 1e-9 or not np.any(np.abs(mids + m) <= 1e-9)])
     err_u = err_f = 0.0
     for k, s in enumerate(mids):
         t0 = time.perf_counter()
