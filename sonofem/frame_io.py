@@ -90,20 +90,27 @@ def fem_attrs(deformation) -> dict:
     """Deformation-model attributes of a frame.
 
     ``fem_model``, ``J_min`` (min det F outside the rim layer), ``newton_iterations``,
-    ``load_steps``; for a :class:`sonofem.ranks.DeformationRecord` (a frame computed on
-    another MPI rank), the attributes recorded there.
+    ``load_steps``, ``fem_solver`` (``mumps``, ``cg-gamg``, ``cg-hypre``; a neo-Hookean
+    tangent's ``cholmod``, ``mumps``, ``gmres-gamg``, ``gmres-hypre``; ``none``),
+    ``fem_dofs`` and ``krylov_iterations`` (0 for a direct solve); for a
+    :class:`sonofem.ranks.DeformationRecord` (a frame computed on another MPI rank), the
+    attributes recorded there.
     """
     recorded = getattr(deformation, "file_attrs", None)  # a frame from another MPI rank
     if recorded is not None:
         return dict(recorded)
     if deformation is None:
         return {"fem_model": "none", "J_min": np.nan, "newton_iterations": 0, "load_steps": 0,
+                "fem_solver": "none", "fem_dofs": 0, "krylov_iterations": 0,
                 **_contact_attrs(None)}
     return {
         "fem_model": getattr(deformation, "fem_model", "linear"),
         "J_min": float(getattr(deformation, "min_jacobian", np.nan)),  # nan: probe path
         "newton_iterations": int(getattr(deformation, "newton_iterations", 0)),
         "load_steps": int(getattr(deformation, "load_steps", 1)),
+        "fem_solver": str(getattr(deformation, "fem_solver", "none")),
+        "fem_dofs": int(getattr(deformation, "dofs", 0) or 0),
+        "krylov_iterations": int(getattr(deformation, "krylov_iterations", 0)),
         **_contact_attrs(deformation),
     }
 
