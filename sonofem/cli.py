@@ -394,6 +394,9 @@ def build_parser() -> argparse.ArgumentParser:
     from sonofem.live.command import add_parser as add_live  # no web import until it runs
 
     add_live(sub)
+    from sonofem.cache_command import add_parser as add_cache
+
+    add_cache(sub)
     return parser
 
 

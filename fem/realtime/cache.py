@@ -6,6 +6,11 @@ footprints, region, dolfinx version, format version): any change gives a new key
 hence a new file, so a stale file is never read for a changed scene. Files are
 written atomically (:func:`phantoms.atomic.atomic_path`): a crash never leaves a
 half-written entry under a valid name.
+
+The folder is bounded in size (:func:`max_bytes`): after each write the least recently
+used entries (a read marks an entry used) are removed until the entries fit
+(:func:`evict`); ``sonofem cache list`` and ``sonofem cache clear``
+(:mod:`sonofem.cache_command`) show and empty it.
 """
 
 from __future__ import annotations
@@ -24,6 +29,16 @@ FORMAT_VERSION = 2
 
 ENV_VAR = "SONOFEM_CACHE_DIR"
 """Environment variable overriding the cache folder."""
+
+MAX_GB_VAR = "SONOFEM_CACHE_MAX_GB"
+"""Environment variable: the cache folder's size bound, GB (default :data:`DEFAULT_MAX_BYTES`)."""
+
+DEFAULT_MAX_BYTES = 10 * 10**9
+"""Default bound of the cache folder, bytes (10 GB: the thesis scene's linear probe response
+at ``balanced`` is 765 MB, the 30 x 20 x 30 mm block's 2.68 GB, issue 26)."""
+
+PREFIXES = ("probe_response", "reduced_response")
+"""File name prefixes of the entries (:func:`entry_path`): the linear and the reduced response."""
 
 
 def cache_dir(folder=None) -> Path:
@@ -90,6 +105,7 @@ def save(path, key: str, arrays: dict, attrs: dict) -> Path:
             h5.attrs[name] = value
         for name, value in arrays.items():
             h5.create_dataset(name, data=np.asarray(value))
+    evict(path.parent, keep=(path,))
     return path
 
 
@@ -116,4 +132,82 @@ def load(path, key: str):
             attrs = {name: h5.attrs[name] for name in h5.attrs.keys()}
     except OSError:  # truncated or not HDF5: treat as a miss, it will be rewritten
         return None
+    touch(path)
     return arrays, attrs
+
+
+def max_bytes() -> int:
+    """The cache folder's size bound, bytes: ``$SONOFEM_CACHE_MAX_GB`` or the default.
+
+    Raises
+    ------
+    phantoms.SceneError
+        When the variable is not a number >= 0.
+    """
+    text = os.environ.get(MAX_GB_VAR, "").strip()
+    if not text:
+        return DEFAULT_MAX_BYTES
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (value >= 0 and np.isfinite(value)):
+        from phantoms.errors import SceneError
+
+        raise SceneError(f"{MAX_GB_VAR}={text!r} is not a size in GB (a number >= 0)", MAX_GB_VAR)
+    return int(value * 1e9)
+
+
+def entries(folder=None) -> list[Path]:
+    """The cache entries in the folder, most recently used first (by modification time)."""
+    root = cache_dir(folder)
+    if not root.is_dir():
+        return []
+    found = [p for p in root.iterdir() if p.is_file() and p.suffix == ".h5"
+             and any(p.name.startswith(prefix + "_") for prefix in PREFIXES)]
+    return sorted(found, key=lambda p: p.stat().st_mtime, reverse=True)
+
+
+def touch(path) -> None:
+    """Mark an entry used now (its modification time: the least-recently-used order)."""
+    try:
+        os.utime(path, None)
+    except OSError:  # read-only cache: the order just stays
+        pass
+
+
+def evict(folder=None, keep=(), limit: int | None = None) -> list[Path]:
+    """Remove the least recently used entries until the rest fit in ``limit`` bytes.
+
+    Parameters
+    ----------
+    folder : path, optional
+        Default :func:`cache_dir`.
+    keep : sequence of path
+        Never removed (the entry just written).
+    limit : int, optional
+        Default :func:`max_bytes`.
+
+    Returns
+    -------
+    list of Path
+        The removed files.
+    """
+    limit = max_bytes() if limit is None else int(limit)
+    keep = {Path(p).resolve() for p in keep}
+    found = entries(folder)
+    total = sum(p.stat().st_size for p in found)
+    removed = []
+    for path in reversed(found):  # least recently used first
+        if total <= limit:
+            break
+        if path.resolve() in keep:
+            continue
+        size = path.stat().st_size
+        try:
+            path.unlink()
+        except FileNotFoundError:  # another process removed it
+            pass
+        total -= size
+        removed.append(path)
+    return removed
