@@ -11,11 +11,14 @@ Main entry points: :func:`extract` (reference configuration),
 :func:`deformed_frame` (thesis section 3.3, steps 2-5), :func:`write` /
 :func:`read` (SCUS's RAW, PROJECTED, SPACE; NPZ, HDF5), :func:`cell_counts`
 (thesis Table 4.7); weight functions: :mod:`scatterers.weighting`.
+
+:mod:`scatterers.analysis` and :mod:`scatterers.deform` are imported when one of their
+names is first asked for (``sonofem scatterers``, SCUS's job, does not need them).
 """
 
-from scatterers.analysis import CellCounts, cell_counts
+import importlib
+
 from scatterers.cells import cell_index, cells_per_axis, intersecting_cells, zone_contains
-from scatterers.deform import augmented_zone, deformed_frame, displace, probe_offset
 from scatterers.extraction import cell_scatterers, extract, iter_chunks
 from scatterers.io import (
     MODES,
@@ -59,3 +62,25 @@ __all__ = [
     "write",
     "zone_contains",
 ]
+
+_LAZY = {
+    "CellCounts": "scatterers.analysis",
+    "cell_counts": "scatterers.analysis",
+    "augmented_zone": "scatterers.deform",
+    "deformed_frame": "scatterers.deform",
+    "displace": "scatterers.deform",
+    "probe_offset": "scatterers.deform",
+}
+
+
+def __getattr__(name: str):
+    """The names of :data:`_LAZY`, imported on first use (PEP 562)."""
+    if name not in _LAZY:
+        raise AttributeError(f"module 'scatterers' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from phantoms import SceneError, interrupt, load_scene
+from phantoms import SceneError, load_scene
 from sonofem.cliargs import DeprecatedForce
 
 EXIT_USAGE = 2
@@ -461,13 +461,17 @@ def main(argv=None) -> int:
         warnings.simplefilter("always")
         try:
             if watchdog:  # a Ctrl-C inside one long C call is said at once (one line)
+                from phantoms import interrupt
+
                 interrupt.start()
-            return args.func(args)
+            status = args.func(args)
         except (SceneError, ValueError) as exc:
             if _is_rank_zero():  # under mpirun every rank meets the same input error
                 print(f"sonofem: error: {_with_scene_file(exc, args)}", file=sys.stderr)
             return EXIT_USAGE
         except KeyboardInterrupt:
+            from phantoms import interrupt
+
             interrupt.reset()
             if _is_rank_zero():
                 print("sonofem: interrupted; no output was written under a final name",
@@ -483,6 +487,9 @@ def main(argv=None) -> int:
                 # teardown of a large model took seconds more (measured 2-4 s on a loaded
                 # machine): the process ends now
                 _flush_and_exit(EXIT_INTERRUPTED)
+    if from_console and getattr(args, "exit_at_once", False):
+        _flush_and_exit(status)  # the file is written; the interpreter's teardown is skipped
+    return status
 
 
 def _flush_and_exit(status: int) -> None:

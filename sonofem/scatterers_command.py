@@ -44,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="deprecated name of --overwrite")
     p.add_argument("--lenient", action="store_true",
                    help='unknown scene keys are warnings, not errors (as "Lenient": true)')
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, exit_at_once=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
