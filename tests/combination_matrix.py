@@ -284,3 +284,37 @@ def cell_cost(cell: Cell) -> float:
     cost *= {"run": 1.0, "sweep": 1.3, "sweep-forces": 1.5, "sweep-path": 2.0,
              "elastography": 1.3, "bench": 4.0}[cell.command]
     return cost
+
+
+SOLVERS = ("auto", "mumps", "cg-gamg", "cg-hypre")
+"""``FEM.Solver`` (issue 28): a factor of the solving runs only, not of :data:`FACTORS` (the
+refusal check of every cell would triple; no solver is refused on this block, and the plan's
+refusals are tests/test_solvers_scalable.py's). :func:`solver_cells` crosses it with the
+model routes; :func:`expected_solver` is what ``frame.h5`` records as ``fem_solver``."""
+
+
+def solver_cells() -> list[tuple[Cell, str]]:
+    """(cell, ``FEM.Solver``) runs: each solver under the linear and the neo-Hookean route of
+    a ``run`` at ``fast``, and an iterative one under the contact route (which factorises
+    whatever the solver): 9 runs of a few seconds."""
+    routes = (Cell("primitives", "linear", "prescribed", "aligned", "fast", "run"),
+              Cell("primitives", "neo-hookean", "prescribed", "aligned", "fast", "run"))
+    contact = Cell("primitives", "linear", "contact", "aligned", "fast", "run")
+    return [(cell, solver) for solver in SOLVERS for cell in routes] + [(contact, "cg-gamg")]
+
+
+def expected_solver(cell: Cell, solver: str) -> tuple[str, ...]:
+    """The ``fem_solver`` values ``frame.h5`` may record for ``cell`` run with ``solver``.
+
+    The contact model's active set factorises its system (``mumps``, whatever the scene's
+    ``FEM.Solver``); ``auto`` keeps the direct solvers on this small block (a few thousand
+    dofs, a fraction of a GB against :data:`MACHINE_BYTES`); the neo-Hookean tangent is
+    factorised by CHOLMOD where PETSc has it (serial), else MUMPS, or solved by GMRES with
+    the scene's AMG (``gmres-gamg``, ``gmres-hypre``).
+    """
+    if cell.patch == "contact" or cell.pose in ("rocked", "rocked-turned"):
+        return ("mumps",)
+    nonlinear = expected(cell).fem_model == "neo-hookean"
+    if solver in ("auto", "mumps"):
+        return ("cholmod", "mumps") if nonlinear else ("mumps",)
+    return ("gmres-" + solver.split("-", 1)[1],) if nonlinear else (solver,)
