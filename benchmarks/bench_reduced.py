@@ -180,12 +180,12 @@ def main(argv=None):
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = args.cache_dir or tmp
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         response = reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
                                     spacing_mm=args.spacing, order=tuple(args.order.split(",")),
                                     validate=args.validate, cache_dir=tmp,
                                     budget={"seconds": args.budget_s})
-        train_s = time.perf_counter() - start
+        train_s, train_cpu = time.perf_counter() - start, time.process_time() - cpu
         disk = response.timings.get("cache_bytes", 0)
         start = time.perf_counter()
         reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
@@ -193,8 +193,8 @@ def main(argv=None):
                          validate=args.validate, cache_dir=tmp)
         warm_s = time.perf_counter() - start
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    print(f"precompute: {train_s:.1f} s "
-          f"(validation {response.timings.get('validate_s', 0):.1f} s), "
+    print(f"precompute: {train_s:.1f} s wall, {train_cpu:.1f} s CPU "
+          f"(validation {response.timings.get('validate_s', 0):.1f} s wall), "
           f"peak memory {peak / 1e6:.0f} MB (process max RSS), cache file {disk / 1e6:.0f} MB, "
           f"warm read {warm_s:.2f} s; validated bound {1e3 * response.error_bound_mm:.1f} um / "
           f"{100 * response.force_error_rel:.2f} %")

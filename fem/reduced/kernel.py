@@ -71,49 +71,62 @@ def blend(values, origin, inv_step, points, snaps, weights, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def block_maxima(values, block, out):
-    """``out[I, J, K, s, a]``: max ``|values[..., s, a]|`` over the nodes of a block of cells.
+def block_extrema(values, block, high, low):
+    """``high/low[I, J, K, s, a]``: max / min of ``values[..., s, a]`` over a block's nodes.
 
     Block ``(I, J, K)`` holds the lattice cells ``block*I .. block*I + block - 1`` (per
-    axis); its maximum is over their corner nodes ``block*I .. block*I + block`` (clipped
-    to the lattice), so it bounds the trilinear value anywhere in those cells.
+    axis); its extrema are over their corner nodes ``block*I .. block*I + block`` (clipped
+    to the lattice), so they bound the trilinear value anywhere in those cells.
 
     Parameters
     ----------
     values : (n0, n1, n2, S, 3) float32
-        Snapshots (mm), as :func:`blend` takes them; NaN nodes are skipped.
+        Snapshots (mm), as :func:`blend` takes them; NaN nodes are skipped (a point
+        whose cell has one gets NaN, never a value).
     block : int
         Cells per block along each axis.
-    out : (b0, b1, b2, S, 3) float32
-        ``b = ceil((n - 1) / block)`` per axis.
+    high, low : (b0, b1, b2, S, 3) float32
+        Outputs, ``b = ceil((n - 1) / block)`` per axis (0 for a block of NaN only).
     """
     n0, n1, n2 = values.shape[0], values.shape[1], values.shape[2]
-    out[:] = 0.0
+    high[:] = -np.inf
+    low[:] = np.inf
     for i in range(n0):
         for j in range(n1):
             for k in range(n2):
                 # a node is a corner of the cells on both sides: every block it touches
-                for bi in range(max((i - 1) // block, 0), min(i // block, out.shape[0] - 1) + 1):
+                for bi in range(max((i - 1) // block, 0), min(i // block, high.shape[0] - 1) + 1):
                     for bj in range(max((j - 1) // block, 0),
-                                    min(j // block, out.shape[1] - 1) + 1):
+                                    min(j // block, high.shape[1] - 1) + 1):
                         for bk in range(max((k - 1) // block, 0),
-                                        min(k // block, out.shape[2] - 1) + 1):
+                                        min(k // block, high.shape[2] - 1) + 1):
                             for s in range(values.shape[3]):
                                 for a in range(3):
-                                    v = abs(values[i, j, k, s, a])
-                                    if v > out[bi, bj, bk, s, a]:  # False for NaN
-                                        out[bi, bj, bk, s, a] = v
+                                    v = values[i, j, k, s, a]
+                                    if v > high[bi, bj, bk, s, a]:  # False for NaN
+                                        high[bi, bj, bk, s, a] = v
+                                    if v < low[bi, bj, bk, s, a]:
+                                        low[bi, bj, bk, s, a] = v
+    for bi in range(high.shape[0]):
+        for bj in range(high.shape[1]):
+            for bk in range(high.shape[2]):
+                for s in range(high.shape[3]):
+                    for a in range(3):
+                        if high[bi, bj, bk, s, a] < low[bi, bj, bk, s, a]:  # NaN only
+                            high[bi, bj, bk, s, a] = 0.0
+                            low[bi, bj, bk, s, a] = 0.0
 
 
 @numba.njit(cache=True, nogil=True)
-def landing(values, origin, inv_step, block, bounds, points, shift, lo, hi, snaps, weights,
-            node_value, stamp, frame, index, out):
+def landing(values, origin, inv_step, block, upper, lower, points, shift, lo, hi, snaps,
+            weights, node_value, stamp, frame, index, out):
     """The displacement at the points that can land in a box, skipping those that cannot.
 
-    A point ``p`` (probe frame ``r = p - shift``) whose distance to the box ``[lo, hi]``
-    along some axis exceeds the bound of ``|u|`` on that axis in its lattice block
-    (``bounds``, the blocks' :func:`block_maxima` weighted by ``|weights|``) cannot reach
-    the box: ``|u_a(p)| <= bound_a < dist_a(r, box)``. The others get the trilinear value
+    A point ``p`` (probe frame ``r = p - shift``) below the box along an axis
+    (``r_a < lo_a``) needs ``u_a >= lo_a - r_a`` to reach it, one above it (``r_a > hi_a``)
+    ``u_a <= hi_a - r_a``; where the bound of ``u_a`` in its lattice block (``upper``,
+    ``lower``: the blocks' :func:`block_extrema` weighted by the stencil) rules that out,
+    the point is skipped. The others get the trilinear value
     of the stencil's sum, as :func:`blend` (to round-off: here the sum over the snapshots
     is made once per lattice node the frame touches, ``node_value``, then the trilinear
     weights; 48 multiply-adds a node instead of 384 a point). Points off the lattice are
@@ -124,9 +137,9 @@ def landing(values, origin, inv_step, block, bounds, points, shift, lo, hi, snap
     values, origin, inv_step, snaps, weights
         As for :func:`blend`.
     block : int
-        Cells per block of ``bounds``.
-    bounds : (b0, b1, b2, 3) float64
-        Bound of ``|u_a|`` in each block, mm.
+        Cells per block of ``upper`` and ``lower``.
+    upper, lower : (b0, b1, b2, 3) float64
+        Bounds of ``u_a`` in each block, mm (``lower <= u_a <= upper``).
     points : (N, 3) float64
         World points, mm.
     shift : (3,) float64
@@ -149,7 +162,7 @@ def landing(values, origin, inv_step, block, bounds, points, shift, lo, hi, snap
     count : int
     """
     n0, n1, n2 = values.shape[0], values.shape[1], values.shape[2]
-    b0, b1, b2 = bounds.shape[0], bounds.shape[1], bounds.shape[2]
+    b0, b1, b2 = upper.shape[0], upper.shape[1], upper.shape[2]
     tol = 1e-9
     slack = 1e-9
     count = 0
@@ -167,11 +180,12 @@ def landing(values, origin, inv_step, block, bounds, points, shift, lo, hi, snap
         j0 = min(max(int(np.floor(v)), 0), n1 - 2)
         k0 = min(max(int(np.floor(w)), 0), n2 - 2)
         bi, bj, bk = min(i0 // block, b0 - 1), min(j0 // block, b1 - 1), min(k0 // block, b2 - 1)
-        d0 = max(lo[0] - r0, r0 - hi[0], 0.0)
-        d1 = max(lo[1] - r1, r1 - hi[1], 0.0)
-        d2 = max(lo[2] - r2, r2 - hi[2], 0.0)
-        if (d0 > bounds[bi, bj, bk, 0] + slack or d1 > bounds[bi, bj, bk, 1] + slack
-                or d2 > bounds[bi, bj, bk, 2] + slack):
+        # below the box: needs u >= lo - r; above it: u <= hi - r
+        if (lo[0] - r0 > upper[bi, bj, bk, 0] + slack or r0 - hi[0] > slack - lower[bi, bj, bk, 0]
+                or lo[1] - r1 > upper[bi, bj, bk, 1] + slack
+                or r1 - hi[1] > slack - lower[bi, bj, bk, 1]
+                or lo[2] - r2 > upper[bi, bj, bk, 2] + slack
+                or r2 - hi[2] > slack - lower[bi, bj, bk, 2]):
             continue
         fu, fv, fw = u - i0, v - j0, w - k0
         a0 = 0.0
@@ -206,3 +220,36 @@ def landing(values, origin, inv_step, block, bounds, points, shift, lo, hi, snap
         out[count, 2] = a2
         count += 1
     return count
+
+
+@numba.njit(cache=True, nogil=True)
+def stencil_bounds(high, low, snaps, weights, upper, lower):
+    """Bounds of the stencil's sum per block: ``lower <= sum_k w_k u_k <= upper``.
+
+    Parameters
+    ----------
+    high, low : (S, b0, b1, b2, 3) float32
+        Per-snapshot block extrema (:func:`block_extrema`, snapshot axis first).
+    snaps : (K,) int64
+    weights : (K,) float64
+    upper, lower : (b0, b1, b2, 3) float64
+        Outputs, mm: ``w_k high_k`` for the positive weights and ``w_k low_k`` for the
+        negative ones (the reverse for ``lower``).
+    """
+    upper[:] = 0.0
+    lower[:] = 0.0
+    for q in range(snaps.shape[0]):
+        s = snaps[q]
+        w = weights[q]
+        for i in range(upper.shape[0]):
+            for j in range(upper.shape[1]):
+                for k in range(upper.shape[2]):
+                    for a in range(3):
+                        h = high[s, i, j, k, a]
+                        lo = low[s, i, j, k, a]
+                        if w >= 0.0:
+                            upper[i, j, k, a] += w * h
+                            lower[i, j, k, a] += w * lo
+                        else:
+                            upper[i, j, k, a] += w * lo
+                            lower[i, j, k, a] += w * h

@@ -139,10 +139,11 @@ class ReducedDeformation(GradientFromDisplacement):
     def landing(self, points_mm, lo_mm, hi_mm) -> tuple[np.ndarray, np.ndarray]:
         """The points that can land in a box, and their displacement (the frame's field).
 
-        A point is left out only when it cannot reach the box: its distance to the box
-        along an axis exceeds the bound of ``|u|`` on that axis in its lattice block
-        (:meth:`ReducedResponse.block_bounds`). The field of the others is
-        :meth:`displacement_at`'s, bit for bit; points off the lattice are left out
+        A point is left out only when it cannot reach the box: along some axis it lies
+        beyond the box by more than the bound of ``u`` towards the box allows in its
+        lattice block (:meth:`ReducedResponse.block_bounds`). The field of the others is
+        :meth:`displacement_at`'s to round-off (the stencil is summed once per lattice node
+        first); points off the lattice are left out
         (:meth:`displacement_at` gives them NaN).
 
         Parameters
@@ -164,14 +165,14 @@ class ReducedDeformation(GradientFromDisplacement):
         lo = np.asarray(lo_mm, float) - shift
         hi = np.asarray(hi_mm, float) - shift
         r = self.response
-        bounds = r.block_bounds(self._values, self._snaps, self._weights)
+        upper, lower = r.block_bounds(self._values, self._snaps, self._weights)
         index = np.empty(len(p), np.int64)
         out = np.empty((len(p), 3))
         with r._work_lock:
             node_value, stamp, frame = r._work(self._values)
-            n = _kernel().landing(self._values, r.origin_mm, 1.0 / r.step_mm, r.BLOCK, bounds,
-                                  p, shift, lo, hi, self._snaps, self._weights, node_value,
-                                  stamp, frame, index, out)
+            n = _kernel().landing(self._values, r.origin_mm, 1.0 / r.step_mm, r.BLOCK, upper,
+                                  lower, p, shift, lo, hi, self._snaps, self._weights,
+                                  node_value, stamp, frame, index, out)
         return index[:n], out[:n]
 
     @property
@@ -353,25 +354,32 @@ class ReducedResponse:
             self.error_bound_mm, self.force_error_rel, snaps.astype(np.int64),
             np.ascontiguousarray(weights), self.nonlinear)
 
-    def block_bounds(self, values, snaps, weights) -> np.ndarray:
-        """(b0, b1, b2, 3) bound of ``|u|`` per axis in each lattice block, mm.
+    def block_bounds(self, values, snaps, weights) -> tuple[np.ndarray, np.ndarray]:
+        """(upper, lower): (b0, b1, b2, 3) bounds of ``u`` per axis in each lattice block, mm.
 
-        ``sum_k |weights_k| max_block |values[..., snaps_k, :]|``: the per-snapshot block
-        maxima (:func:`fem.reduced.kernel.block_maxima`, computed once per snapshot array
-        and kept) weighted by the stencil. A trilinear value in a block is at most its
-        nodes' maximum, so this bounds the interpolated field there.
+        ``sum_k w_k max_block values_k`` over the positive weights plus ``w_k min_block``
+        over the negative ones (and the reverse for ``lower``): the per-snapshot block
+        extrema (:func:`fem.reduced.kernel.block_extrema`, computed once per snapshot array
+        and kept) weighted by the stencil. A trilinear value in a block lies between its
+        nodes' extrema, so these bound the interpolated field there.
         """
-        blocks = self.__dict__.setdefault("_block_maxima", {})
+        blocks = self.__dict__.setdefault("_block_extrema", {})
         which = ("nonlinear" if values is self.nonlinear else
                  "linear" if values is self.linear_unit else id(values))
         if which not in blocks:
             n = np.array(values.shape[:3])
             nb = np.maximum(-(-(n - 1) // self.BLOCK), 1)
-            m = np.empty((*nb, values.shape[3], 3), np.float32)
-            _kernel().block_maxima(values, self.BLOCK, m)
-            blocks[which] = np.ascontiguousarray(np.moveaxis(m, 3, 0))  # (S, b0, b1, b2, 3)
-        m = blocks[which]
-        return np.tensordot(np.abs(np.asarray(weights, float)), m[snaps], axes=1)
+            high = np.empty((*nb, values.shape[3], 3), np.float32)
+            low = np.empty_like(high)
+            _kernel().block_extrema(values, self.BLOCK, high, low)
+            blocks[which] = (np.ascontiguousarray(np.moveaxis(high, 3, 0)),  # (S, b0, b1, b2, 3)
+                             np.ascontiguousarray(np.moveaxis(low, 3, 0)))
+        high, low = blocks[which]
+        upper = np.empty(high.shape[1:])
+        lower = np.empty(high.shape[1:])
+        _kernel().stencil_bounds(high, low, np.asarray(snaps, np.int64),
+                                 np.asarray(weights, np.float64), upper, lower)
+        return upper, lower
 
     @property
     def _work_lock(self):
