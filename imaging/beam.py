@@ -2,26 +2,24 @@
 
 The convolution model spreads each scatterer with a Gaussian lateral kernel
 (envelope sigma, a quadratic phase, an amplitude: per depth) times an elevation
-factor (per depth and elevation) and one axial profile. Those tables come from the
+factor (per depth and elevation) and an axial kernel (per depth). Those tables come from the
 array itself:
 
 * **Focused transmits** (one per scan line): the pulse-echo lateral response
   ``h(d, z)`` of a line is the sum over the array's elements
-  (:func:`focused_lateral_field`): the transmit sub-aperture ``D_tx = min(z_f /
-  F#_tx, D_array)`` with the delays focusing at ``z_f``, the dynamic receive
-  aperture ``D_rx = min(z / F#_rx, D_array)`` delayed on the line at every depth,
-  uniform apodisation, each element a line source with the soft-baffle directivity
-  of a strip (Selfridge et al. 1980, Appl. Phys. Lett. 37:35) and its elevation
-  Fresnel factor at its own distance, summed over MUST's pulse-echo spectrum. It
-  keeps what a Gaussian beam misses: the near-field (Fresnel-zone) structure of a
-  uniform aperture before its focus (at 10 mm for a 7.5 mm aperture focused at
-  15 mm its off-axis maximum widens the pulse-echo PSF) and each element's
-  elevation phase (which widens the receive beam before the lens focus).
-  From ``h``: the kernel's envelope FWHM is ``|h|``'s; its amplitude matches the
-  energy ``int |h|^2 dd`` (the mean speckle brightness); its quadratic phase
-  (:func:`chirp_for_speckle_size`) gives it ``h``'s speckle size, the FWHM of
-  ``|R_h|^2`` (finer than the envelope's: the side lobes change sign and the
-  wavefront is curved off the focus).
+  (:func:`imaging.field.focused_lateral_field`). It keeps what a Gaussian beam misses:
+  the near-field (Fresnel-zone) structure of a uniform aperture before its focus (at
+  10 mm for a 7.5 mm aperture focused at 15 mm its off-axis maximum widens the
+  pulse-echo PSF) and each element's elevation phase (which widens the receive beam
+  before the lens focus). From ``h``: the kernel's envelope FWHM is ``|h|``'s; its
+  quadratic phase (:func:`chirp_for_speckle_size`) gives it ``h``'s speckle size, the
+  FWHM of ``|R_h|^2`` (finer than the envelope's: the side lobes change sign and the
+  wavefront is curved off the focus). Along depth the line's own pulse at each depth
+  (:mod:`imaging.pulse`: the elements' arrival times spread off the foci and lengthen
+  it), with a chirp for its speckle size; against elevation the echo energy of the
+  same element sum off the elevation axis; the amplitude gives the kernel the echo's
+  energy, integrated over time, lateral offset and frequency (the mean speckle
+  brightness; :func:`_focused_tables`).
 * **Plane waves**: Gaussian beams. An aperture of width ``D`` is replaced by the
   Gaussian aperture of 1/e amplitude half-width ``W = KAPPA * D`` focused at ``F``;
   its amplitude profile at depth ``z`` is ``exp(-x^2 / w^2)`` with (Fresnel/paraxial
@@ -41,24 +39,15 @@ array itself:
   as a Gaussian apodisation, ``1 / W^2 = 1 / (KAPPA D)^2 + (pi a / (sqrt(6) lambda
   F))^2``; amplitudes multiply, ``1 / w^2 = 1 / w_tx^2 + 1 / w_rx^2``, envelope
   sigma ``w / sqrt(2)``; peak amplitude ``sqrt(W / w)`` per beam (power conservation).
-* **Elevation** (every transmit): the strip of height ``H`` behind the lens focused
-  at ``F_el``, transmit and receive, in the Fresnel approximation
-  (:func:`elevation_field`, closed form with Fresnel integrals; SIMUS computes the
-  same integral with a multi-Gaussian expansion). Its two-way factor at
-  ``(y, z)`` relative to ``y = 0`` weighs each scatterer; its value on the axis is
-  in the amplitude (plane waves) or already in ``h`` (focused).
+* **Elevation** (plane waves): the strip of height ``H`` behind the lens focused at
+  ``F_el``, transmit and receive, in the Fresnel approximation
+  (:func:`imaging.field.elevation_field`). Its two-way factor at ``(y, z)`` relative to
+  ``y = 0`` weighs each scatterer; its value on the axis is in the amplitude.
 * Amplitudes are normalised to 1 at their maximum over the table's depths.
-* **Axial**: the envelope FWHM of the pulse-echo spectrum. For a probe from
-  MUST (``Imaging.Probe``) that is MUST's model (Garcia 2022, *SIMUS*, Comput.
-  Methods Programs Biomed. 218:106726; pymust ``getpulse``): a one-cycle tone
-  burst, ``T = 1 / f0``, times the probe's two-way response
-  ``exp(-(|f - f0| / (B f0 / 2 / ln(2)^(1/p)))^p)``, ``p = ln 126 / ln(2 / B)``
-  (a flat-top window), times the I/Q demodulation filter of pymust's ``rf2iq``
-  (5th-order Butterworth low-pass at ``B f0 / 2``, applied forwards and backwards:
-  ``1 / (1 + ((f - f0) / (B f0 / 2))^10)``): for L11-5v 0.180 mm, 1.55 x the
-  Gaussian-spectrum ``0.441 lambda / B``.
-  Without a probe, the Gaussian spectrum's ``0.441 lambda / B``. Independent of
-  depth (no frequency downshift with attenuation).
+* **Axial** (plane waves, and the speckle size the focused chirp keeps): the envelope
+  FWHM of MUST's pulse-echo spectrum (:func:`imaging.field.must_axial_fwhm_mm`; 0.180 mm
+  for L11-5v); without a probe, the Gaussian spectrum's ``0.441 lambda / B``. No
+  frequency downshift with attenuation.
 """
 
 from __future__ import annotations
@@ -81,6 +70,7 @@ from imaging.field import (  # noqa: F401  (re-exported: the tables' physics)
     strip_factor,
 )
 from imaging.focal_zones import stitch_focal_zones, zone_boundaries_mm, zone_index  # noqa: F401
+from imaging.pulse import axial_tables, elevation_energy, speckle_fwhm, spectrum_frequencies
 
 #: Gaussian-equivalent half-width of a uniform aperture, in units of its width.
 KAPPA = 2.0 * math.sqrt(math.log(2.0)) / (math.pi * 1.2067)
@@ -106,6 +96,9 @@ FIELD_MIN_RECEIVE_ELEMENTS = 3
 #: Elevation step of the elevation-factor table, mm.
 ELEVATION_STEP_MM = 0.05
 
+#: Elevation step of the focused transmits' element-sum elevation energy, mm.
+ELEVATION_ENERGY_STEP_MM = 0.1
+
 
 @dataclass(frozen=True, eq=False)
 class Beam:
@@ -120,7 +113,8 @@ class Beam:
     amplitude : (n,) ndarray of float
         Relative two-way amplitude on the elevation axis (``y = 0``), max 1.
     sigma_axial_mm : float
-        Envelope standard deviation along depth, mm (depth independent).
+        Envelope standard deviation along depth, mm: the narrowest over depth (it sets
+        the RF grid's depth step).
     transmit_focus_mm : float, tuple of float, or None
         Transmit focal depth, mm (``None`` for plane waves; a tuple for focal zones,
         :func:`stitch_focal_zones`).
@@ -132,6 +126,10 @@ class Beam:
     chirp_rad_mm2 : (n,) ndarray of float or None
         Quadratic phase ``beta`` of the lateral kernel ``exp(-x^2 / 2 sigma^2 + j beta x^2)``,
         rad/mm^2 (:func:`chirp_for_speckle_size`); ``None``: 0.
+    sigma_axial_table_mm, axial_chirp_rad_mm2 : (n,) ndarray of float or None
+        The axial kernel ``exp(-u^2 / 2 sigma_z^2 + j beta_z u^2)`` of a scatterer at each
+        depth (focused transmits: the dispersed on-axis pulse, :mod:`imaging.pulse`);
+        ``None``: ``sigma_axial_mm`` and no chirp at every depth.
     """
 
     depth_mm: np.ndarray
@@ -143,6 +141,8 @@ class Beam:
     elevation_mm: np.ndarray | None = None
     elevation_gain: np.ndarray | None = None
     chirp_rad_mm2: np.ndarray | None = None
+    sigma_axial_table_mm: np.ndarray | None = None
+    axial_chirp_rad_mm2: np.ndarray | None = None
 
     def at(self, depth_mm):
         """Linear interpolation of the tables at ``depth_mm``.
@@ -203,11 +203,18 @@ def _focused_lateral_tables(top_mm, centre_frequency_mhz, bandwidth, speed_of_so
                             pitch_mm, element_width_mm, elements, transmit_aperture_mm,
                             transmit_focus_mm, f_number_receive, element_height_mm,
                             elevation_focus_mm):
-    """Depths, envelope sigma, energy-matched amplitude and chirp of :func:`focused_lateral_field`.
+    """Depths, sigma, echo energy, chirp, energy width per frequency of a focused line.
 
-    The chirp (:func:`chirp_for_speckle_size`) gives the Gaussian kernel the speckle size
-    of ``h`` itself (``|R_h|^2``), which the sign changes of its side lobes and its
-    wavefront curvature make finer than its envelope's.
+    From :func:`focused_lateral_field`; the last table is ``(nz, FIELD_FREQUENCIES)``.
+
+    The echo energy is ``sum_f p_f int |H_f(d)|^2 dd``, ``H_f = T_f R_f`` at each
+    frequency, ``p_f = w_f^2`` (Parseval: the echo of a point at offset ``d``, integrated
+    over time, is ``sum_f |w_f H_f(d)|^2``): the mean speckle intensity, with the
+    dispersion of the pulses in it (the peak-time ``|h|^2`` misses it); the energy
+    width at each frequency is ``int |H_f(d)|^2 dd / |H_f(0)|^2``, mm. The chirp
+    (:func:`chirp_for_speckle_size`) gives the Gaussian kernel the speckle size of ``h``
+    itself (``|R_h|^2``), which the sign changes of its side lobes and its wavefront
+    curvature make finer than its envelope's.
     """
     lam = speed_of_sound_m_s * 1e-3 / centre_frequency_mhz
     # nearer than where the receive aperture spans FIELD_MIN_RECEIVE_ELEMENTS elements the
@@ -223,16 +230,23 @@ def _focused_lateral_tables(top_mm, centre_frequency_mhz, bandwidth, speed_of_so
         element_width_mm=element_width_mm, elements=elements,
         transmit_aperture_mm=transmit_aperture_mm, transmit_focus_mm=transmit_focus_mm,
         f_number_receive=f_number_receive, element_height_mm=element_height_mm,
-        elevation_focus_mm=elevation_focus_mm)
+        elevation_focus_mm=elevation_focus_mm, per_frequency=True)
+    p = band_frequencies(centre_frequency_mhz, bandwidth)[1] ** 2
+    h_f = h
+    intensity = np.abs(h_f) ** 2 @ p  # (nz, nd): time-integrated echo energy
+    h = h_f @ band_frequencies(centre_frequency_mhz, bandwidth)[1]
     sigma = np.array([half_max_width(row, step) for row in h]) / FWHM_PER_SIGMA
-    energy = step * (2.0 * np.sum(np.abs(h) ** 2, axis=1) - np.abs(h[:, 0]) ** 2)
-    amplitude = np.sqrt(energy / (sigma * math.sqrt(math.pi)))
+    energy = step * (2.0 * intensity.sum(axis=1) - intensity[:, 0])
+    power = np.abs(h_f) ** 2  # (nz, nd, nf)
+    width_f = step * (2.0 * power.sum(axis=1) - power[:, 0]) / power[:, 0]
     full = np.concatenate([h[:, :0:-1], h], axis=1)
     n_fft = 2 * full.shape[1]
     spectrum = np.fft.fft(full, n_fft, axis=1)
     autocorrelation = np.fft.ifft(np.abs(spectrum) ** 2, axis=1)[:, :full.shape[1]]
     speckle = np.array([half_max_width(np.abs(row) ** 2, step) for row in autocorrelation])
-    return z, sigma, amplitude, chirp_for_speckle_size(sigma, speckle)
+    for t in (energy, width_f):
+        t.setflags(write=False)
+    return z, sigma, energy, chirp_for_speckle_size(sigma, speckle), width_f
 
 
 def chirp_for_speckle_size(sigma_mm, speckle_fwhm_mm):
@@ -277,6 +291,55 @@ def _elevation_tables(top_mm, centre_frequency_mhz, bandwidth, speed_of_sound_m_
                                element_height_mm=element_height_mm,
                                elevation_focus_mm=focus))
     return z, y, g
+
+
+def _focused_tables(z, top_mm, centre_frequency_mhz, bandwidth, speed_of_sound_m_s, pitch_mm,
+                    element_width_mm, elements, transmit_aperture_mm, transmit_focus_mm,
+                    f_number_receive, element_height_mm, elevation_focus_mm):
+    """A focused line's tables on the depths ``z``, from the element sums.
+
+    * lateral sigma and chirp: :func:`_focused_lateral_tables`;
+    * axial sigma: the dispersed on-axis pulse's envelope FWHM
+      (:func:`imaging.pulse.axial_tables`);
+    * elevation factor: ``sqrt`` of the echo energy against elevation
+      (:func:`imaging.pulse.elevation_energy`), relative to the axis;
+    * amplitude: the kernel's energy ``A^2 pi sigma_x sigma_z`` equal to the echo's,
+      integrated over time and lateral offset;
+    * axial chirp: the speckle size along depth of the power spectrum summed over the
+      PSF, ``|S(f)|^2`` times the lateral and elevation energy widths at each frequency
+      (:func:`imaging.pulse.speckle_fwhm`; the dispersion is mostly a phase, so the
+      envelope widens more than the speckle).
+
+    Returns
+    -------
+    sigma_lat, chirp_lat, amplitude, sigma_z, axial_chirp : (nz,) ndarray of float
+    (y_half, g) : (m,) and (nz, m) ndarray of float
+        Elevations ``>= 0`` (mm) and the elevation factor relative to ``y = 0``.
+    """
+    spectrum = (centre_frequency_mhz, bandwidth, speed_of_sound_m_s)
+    array = (pitch_mm, element_width_mm, elements, transmit_aperture_mm, transmit_focus_mm,
+             f_number_receive, element_height_mm, elevation_focus_mm)
+    zf, sigma, energy, chirp, width_f = _focused_lateral_tables(top_mm, *spectrum, *array)
+    fwhm_z, _, power = axial_tables(tuple(zf), *spectrum, *array)
+    lam = speed_of_sound_m_s * 1e-3 / centre_frequency_mhz
+    reach = element_height_mm / 2.0 * max(1.0, abs(1.0 - zf[-1] / elevation_focus_mm)) + (
+        3.0 * lam * zf[-1] / element_height_mm)
+    y_half = ELEVATION_ENERGY_STEP_MM * np.arange(int(math.ceil(reach / ELEVATION_ENERGY_STEP_MM))
+                                                  + 1)
+    f_el, e_el = elevation_energy(tuple(zf), tuple(y_half), *spectrum, *array)  # (nz, ny, nf)
+    dy = ELEVATION_ENERGY_STEP_MM * np.where(y_half == 0, 1.0, 2.0)
+    width_y = np.einsum("zyf,y->zf", e_el, dy) / e_el[:, 0, :]
+    f_fine = spectrum_frequencies(centre_frequency_mhz, bandwidth)
+    f_lat = band_frequencies(centre_frequency_mhz, bandwidth)[0]
+    summed = power * np.array([np.interp(f_fine, f_lat, a) * np.interp(f_fine, f_el, b)
+                               for a, b in zip(width_f, width_y, strict=True)])
+    speckle_z = speckle_fwhm(summed, f_fine, centre_frequency_mhz, speed_of_sound_m_s)
+    sigma_z = np.interp(z, zf, fwhm_z) / FWHM_PER_SIGMA
+    amplitude = np.interp(z, zf, np.sqrt(energy / (math.pi * sigma * fwhm_z / FWHM_PER_SIGMA)))
+    g = np.sqrt(e_el.sum(axis=2))
+    g = np.array([np.interp(z, zf, g[:, j] / g[:, 0]) for j in range(y_half.size)]).T
+    return (np.interp(z, zf, sigma), np.interp(z, zf, chirp), amplitude, sigma_z,
+            chirp_for_speckle_size(sigma_z, np.interp(z, zf, speckle_z)), (y_half, g))
 
 
 def aperture_half_width(width_mm, focus_mm, wavelength_mm, element_width_mm):
@@ -359,12 +422,9 @@ def _beam(max_depth_mm, sigma_axial_mm, focus, transmits, plane_wave_angle_deg,
     spectrum = (centre_frequency_mhz, bandwidth, speed_of_sound_m_s)
     if transmits == "focused":
         d_tx = min(max(focus / f_number_transmit, pitch_mm), array)
-        zf, sigma, amp, chirp = _focused_lateral_tables(
-            _field_top(max_depth_mm), *spectrum, pitch_mm, a, elements, d_tx, focus,
+        sigma_lat, chirp_lat, amp_lat, sigma_z, axial_chirp, g_focused = _focused_tables(
+            z, _field_top(max_depth_mm), *spectrum, pitch_mm, a, elements, d_tx, focus,
             f_number_receive, element_height_mm, elevation_focus_mm)
-        sigma_lat = np.interp(z, zf, sigma)
-        amp_lat = np.interp(z, zf, amp)
-        chirp_lat = np.interp(z, zf, chirp)
     else:
         d_rx = np.minimum(zs / f_number_receive, array)
         half_rx = aperture_half_width(np.maximum(d_rx, pitch_mm), zs, lam, a)
@@ -377,12 +437,16 @@ def _beam(max_depth_mm, sigma_axial_mm, focus, transmits, plane_wave_angle_deg,
             w_tx = gaussian_beam_width(zs, aperture_half_width(d_tx, zs, lam, a), zs, lam)
             inv_tx = 1.0 / w_tx**2  # n plane waves summed coherently: n at every depth
         sigma_lat = 1.0 / np.sqrt(inv_tx + 1.0 / w_rx**2) / math.sqrt(2.0)
-        chirp_lat = None
+        chirp_lat = sigma_z = axial_chirp = None
     ze, y, g = _elevation_tables(_field_top(max_depth_mm), *spectrum, element_height_mm,
                                  elevation_focus_mm)
-    g_table = np.empty((n, y.size))
-    for j in range(y.size):
-        g_table[:, j] = np.interp(z, ze, g[:, j])
+    if transmits == "focused":  # the line's own elements, energy: as the lateral tables
+        y_half, g_half = g_focused
+        g_table = np.array([np.interp(np.abs(y), y_half, row) for row in g_half])
+    else:
+        g_table = np.empty((n, y.size))
+        for j in range(y.size):
+            g_table[:, j] = np.interp(z, ze, g[:, j])
     on_axis = np.maximum(g_table[:, y.size // 2], 1e-12 * g_table.max())
     sigma_el = np.array([half_max_width(row[y.size // 2:], ELEVATION_STEP_MM)
                          for row in g_table]) / FWHM_PER_SIGMA
@@ -390,11 +454,13 @@ def _beam(max_depth_mm, sigma_axial_mm, focus, transmits, plane_wave_angle_deg,
     # the Gaussian beams times the elevation factor on the axis
     amplitude = amp_lat if transmits == "focused" else amp_lat * on_axis
     tables = [z, sigma_lat, sigma_el, amplitude / amplitude.max(), y, g_table / on_axis[:, None],
-              chirp_lat]
+              chirp_lat, sigma_z, axial_chirp]
     for t in tables:
         if t is not None:
             t.setflags(write=False)
-    z, sigma_lat, sigma_el, amplitude, y, gain, chirp_lat = tables
+    z, sigma_lat, sigma_el, amplitude, y, gain, chirp_lat, sigma_z, axial_chirp = tables
     return Beam(depth_mm=z, sigma_lateral_mm=sigma_lat, sigma_elevation_mm=sigma_el,
-                amplitude=amplitude, sigma_axial_mm=sigma_axial_mm, transmit_focus_mm=focus,
-                elevation_mm=y, elevation_gain=gain, chirp_rad_mm2=chirp_lat)
+                amplitude=amplitude, transmit_focus_mm=focus, elevation_mm=y,
+                elevation_gain=gain, chirp_rad_mm2=chirp_lat,
+                sigma_axial_mm=sigma_axial_mm if sigma_z is None else float(sigma_z.min()),
+                sigma_axial_table_mm=sigma_z, axial_chirp_rad_mm2=axial_chirp)

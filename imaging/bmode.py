@@ -19,8 +19,9 @@ the envelope is then sampled at the display pixel centres and log-compressed.
 With an array (``Imaging.Probe``, :mod:`imaging.beam`) the lateral width, the
 elevation width and the amplitude depend on the scatterer's depth: ``w(y_k)``
 and the amplitude use the scatterer's own depth, and each scatterer is splatted
-with its own lateral Gaussian (:mod:`imaging.splat`) before the (depth-independent)
-axial convolution; ``dx`` is then half the narrowest lateral sigma.
+with its own lateral Gaussian (:mod:`imaging.splat`) before the axial convolution
+(focused transmits: each depth's own pulse, :mod:`imaging.axial`); ``dx`` is then half
+the narrowest lateral sigma and ``dz`` half the narrowest axial sigma.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import numpy as np
 from scipy import ndimage, signal
 
 from imaging import tgc
+from imaging.axial import depth_dependent_convolve
 from imaging.psf import PSF, psf_from_settings
 from imaging.splat import SPLAT_HALF_WIDTH_SIGMA, splat_beam
 from imaging.tgc import attenuation_gain
@@ -163,7 +165,10 @@ def _rf_axes(width_mm: float, depth_mm: float, psf: PSF) -> tuple[_Axis, _Axis]:
     """
     dz = min(psf.wavelength_mm / 8.0, psf.sigma_axial_mm / 2.0)
     dx = psf.sigma_lateral_mm / 2.0
-    depth = _axis(0.0, depth_mm, dz, psf.sigma_axial_mm)
+    reach_z = psf.sigma_axial_mm
+    if psf.beam is not None and psf.beam.sigma_axial_table_mm is not None:
+        reach_z = float(psf.beam.sigma_axial_table_mm.max())
+    depth = _axis(0.0, depth_mm, dz, reach_z)
     reach = psf.sigma_lateral_mm if psf.beam is None else float(psf.beam.sigma_lateral_mm.max())
     lateral = _axis(-width_mm / 2.0, width_mm, dx, reach)
     if depth.n_padded * lateral.n_padded > MAX_RF_SAMPLES:
@@ -292,11 +297,17 @@ def _baseband(positions, amplitudes, psf, settings, depth_axis, lateral_axis):
     if psf.beam is None:
         baseband = _convolve(scatterer_map, psf, depth_axis, lateral_axis)
     else:  # lateral already in the splat: the axial convolution only
-        kz = _gaussian_kernel(psf.sigma_axial_mm, depth_axis.step_mm)
         pz, px = depth_axis.pad, lateral_axis.pad
         source = scatterer_map[:, px:px + lateral_axis.n]  # axial: the columns do not mix
-        out = signal.fftconvolve(source, kz[:, None], mode="same", axes=0)
-        baseband = out[pz:pz + depth_axis.n]
+        if psf.beam.sigma_axial_table_mm is not None:  # the pulse changes with depth
+            rows = depth_axis.start_mm + depth_axis.step_mm * (
+                np.arange(depth_axis.n_padded) - pz)
+            baseband = depth_dependent_convolve(source, rows, depth_axis.step_mm, pz,
+                                                depth_axis.n, psf.beam)
+        else:
+            kz = _gaussian_kernel(psf.sigma_axial_mm, depth_axis.step_mm)
+            out = signal.fftconvolve(source, kz[:, None], mode="same", axes=0)
+            baseband = out[pz:pz + depth_axis.n]
     return baseband, n_used
 
 

@@ -113,7 +113,8 @@ def element_directivity(sin_theta, cos_theta, wavenumber_rad_mm, element_width_m
 def focused_lateral_field(depth_mm, offset_mm, *, centre_frequency_mhz, bandwidth,
                           speed_of_sound_m_s, pitch_mm, element_width_mm, elements,
                           transmit_aperture_mm, transmit_focus_mm, f_number_receive,
-                          element_height_mm=None, elevation_focus_mm=math.inf):
+                          element_height_mm=None, elevation_focus_mm=math.inf,
+                          per_frequency=False):
     """Pulse-echo lateral response of a focused linear-array line, by summing the elements.
 
     The line's transmit: the elements within ``transmit_aperture_mm`` centred on it,
@@ -149,10 +150,13 @@ def focused_lateral_field(depth_mm, offset_mm, *, centre_frequency_mhz, bandwidt
         mm, mm, -.
     element_height_mm, elevation_focus_mm : float, optional
         mm (``None``: no elevation factor, a 2-D array), mm (``inf``: no lens).
+    per_frequency : bool
+        Return ``T_f R_f`` at each of the :func:`band_frequencies` instead of their
+        weighted sum.
 
     Returns
     -------
-    (nz, nd) ndarray of complex
+    (nz, nd) ndarray of complex, or (nz, nd, FIELD_FREQUENCIES) with ``per_frequency``
         ``h`` (the relative phase of each offset kept; arbitrary overall scale,
         the same for every depth).
     """
@@ -165,7 +169,8 @@ def focused_lateral_field(depth_mm, offset_mm, *, centre_frequency_mhz, bandwidt
     xt = xe[np.abs(xe) <= transmit_aperture_mm / 2.0 + 1e-9]
     focus = transmit_focus_mm
     a = element_width_mm or 0.0
-    out = np.empty((z_all.size, d.shape[0]), dtype=complex)
+    out = np.empty((z_all.size, d.shape[0]) + ((f.size,) if per_frequency else ()),
+                   dtype=complex)
     lam = speed_of_sound_m_s * 1e-3 / f
     if element_height_mm:  # E(0, r) tabulated per frequency on r (smooth on 0.02 mm)
         r_max = math.hypot(float(z_all.max()), (n - 1) / 2.0 * pitch_mm + float(np.abs(d).max()))
@@ -198,7 +203,7 @@ def focused_lateral_field(depth_mm, offset_mm, *, centre_frequency_mhz, bandwidt
         xr = xe[np.abs(xe) <= max(z / (2.0 * f_number_receive), pitch_mm / 2.0) + 1e-9]
         tx = summed(xt, z, np.sqrt(xt**2 + focus**2) + (z - focus))
         rx = summed(xr, z, np.sqrt(xr**2 + z * z))
-        out[i] = (tx * rx) @ w
+        out[i] = tx * rx if per_frequency else (tx * rx) @ w
     return out
 
 

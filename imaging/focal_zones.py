@@ -25,7 +25,7 @@ def stitch_focal_zones(beams):
     As a scanner's multi-zone focusing: each scan line is transmitted once per zone
     (focus ``F_i``, aperture ``F_i / F#_tx``) and the echoes of the depths between the
     midpoints ``(F_{i-1} + F_i) / 2`` and ``(F_i + F_{i+1}) / 2`` are taken from zone
-    ``i``. The lateral width and chirp at a depth are that zone's; the amplitude is
+    ``i``. The lateral and axial widths and chirps at a depth are that zone's; the amplitude is
     that zone's scaled to be continuous at every boundary (scanners equalise the zones'
     gains; without it a deeper zone's wider aperture would step the brightness), then
     normalised to 1 at its maximum. Elevation does not depend on the transmit focus.
@@ -46,6 +46,8 @@ def stitch_focal_zones(beams):
     amplitude = np.empty_like(z)
     sigma = np.empty_like(z)
     chirp = np.empty_like(z)
+    axial = None if beams[0].sigma_axial_table_mm is None else np.empty_like(z)
+    axial_chirp = None if axial is None else np.empty_like(z)
     scale = 1.0
     for i, b in enumerate(beams):
         if i:  # continuous at the boundary with the zone above
@@ -56,8 +58,15 @@ def stitch_focal_zones(beams):
         amplitude[rows] = scale * b.amplitude[rows]
         sigma[rows] = b.sigma_lateral_mm[rows]
         chirp[rows] = 0.0 if b.chirp_rad_mm2 is None else b.chirp_rad_mm2[rows]
+        if axial is not None:
+            axial[rows] = b.sigma_axial_table_mm[rows]
+            axial_chirp[rows] = b.axial_chirp_rad_mm2[rows]
     amplitude /= amplitude.max()
-    for t in (amplitude, sigma, chirp):
-        t.setflags(write=False)
-    return dataclasses.replace(beams[0], sigma_lateral_mm=sigma, amplitude=amplitude,
-                               chirp_rad_mm2=chirp, transmit_focus_mm=tuple(foci))
+    for t in (amplitude, sigma, chirp, axial, axial_chirp):
+        if t is not None:
+            t.setflags(write=False)
+    return dataclasses.replace(
+        beams[0], sigma_lateral_mm=sigma, amplitude=amplitude, chirp_rad_mm2=chirp,
+        transmit_focus_mm=tuple(foci), sigma_axial_table_mm=axial,
+        axial_chirp_rad_mm2=axial_chirp,
+        sigma_axial_mm=beams[0].sigma_axial_mm if axial is None else float(axial.min()))

@@ -67,6 +67,7 @@ def provenance(image: Image) -> tuple[dict, dict]:
     s = image.settings
     beam = image.psf.beam
     depth = np.asarray(image.depth_mm, dtype=float)
+    axial = np.full(depth.shape, image.psf.fwhm_axial_mm)
     if beam is None:
         lateral = np.full(depth.shape, image.psf.fwhm_lateral_mm)
         elevation = np.full(depth.shape, image.psf.fwhm_elevation_mm)
@@ -74,6 +75,8 @@ def provenance(image: Image) -> tuple[dict, dict]:
     else:
         sx, sy, _ = beam.at(depth)
         lateral, elevation = FWHM_PER_SIGMA * sx, FWHM_PER_SIGMA * sy
+        if beam.sigma_axial_table_mm is not None:  # focused lines: the pulse of each depth
+            axial = FWHM_PER_SIGMA * np.interp(depth, beam.depth_mm, beam.sigma_axial_table_mm)
         focus = beam.transmit_focus_mm
         focus = (float("nan") if focus is None else
                  np.asarray(focus, dtype=float) if isinstance(focus, tuple) else focus)
@@ -89,7 +92,7 @@ def provenance(image: Image) -> tuple[dict, dict]:
         "psf/depth_mm": depth,
         "psf/fwhm_lateral_mm": lateral,
         "psf/fwhm_elevation_mm": elevation,
-        "psf/fwhm_axial_mm": np.full(depth.shape, image.psf.fwhm_axial_mm),
+        "psf/fwhm_axial_mm": axial,
     }
     if image.tgc_gain_db is not None:
         datasets["tgc/gain_db"] = np.asarray(image.tgc_gain_db, dtype=float)

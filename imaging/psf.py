@@ -14,7 +14,8 @@ whose real part is the RF pulse-echo response and whose modulus is the envelope.
 
 With ``Imaging.Probe`` (an array), the widths and the amplitude depend on depth
 (transmit focus, receive F-number, aperture, element height, lens focus) and the
-axial width comes from MUST's pulse-echo spectrum: formulas and sources in
+axial width comes from MUST's pulse-echo spectrum (focused lines: the line's own
+pulse at each depth, :mod:`imaging.pulse`): formulas and sources in
 :mod:`imaging.beam`. The scalar widths of :class:`PSF` are then the narrowest
 over depth (they set the RF grid), and ``PSF.beam`` holds the tables.
 """
@@ -277,7 +278,7 @@ def psf_from_settings(settings: ImagingSettings, depth_mm: float | None = None) 
         beam = beam_from_settings(settings, depth + 2.0, sigma_axial_mm=sigma_axial)
         return PSF(
             wavelength_mm=wavelength_mm,
-            sigma_axial_mm=sigma_axial,
+            sigma_axial_mm=beam.sigma_axial_mm,
             sigma_lateral_mm=float(beam.sigma_lateral_mm.min()),
             sigma_elevation_mm=float(beam.sigma_elevation_mm.min()),
             beam=beam,

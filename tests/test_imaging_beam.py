@@ -10,6 +10,7 @@ and elevation fields, the speckle size of a chirped Gaussian, and a direct
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 
@@ -115,11 +116,15 @@ def test_l11_beam_depth_profile():
     assert sx[2] * fw == pytest.approx(0.332, abs=0.01)
     for s in (sx[0], sx[1], sx[3]):
         assert 0.40 < s * fw < 0.48
-    # elevation (elevation_field): 5 mm height, lens at 18 mm; near the face the strip's
-    # shadow (a 2.7 mm FWHM at 5 mm), about the two-way sinc^2 0.886 lambda z / H near
-    # the lens focus (0.55 mm at 15 mm; Fresnel effects make it narrowest before 18 mm)
-    assert sy[0] * fw == pytest.approx(2.7, abs=0.15)
-    assert sy[2] * fw == pytest.approx(0.886 * LAMBDA * 15.0 / 5.0, rel=0.05)
+    # elevation (the line's elements, imaging.pulse.elevation_energy): 5 mm height, lens
+    # at 18 mm; near the face the strip's shadow (one strip at the line's depth,
+    # elevation_field: a 2.7 mm FWHM at 5 mm; the elements at their own distances smooth
+    # its Fresnel ripple and widen it, 2.94 mm), about the two-way sinc^2 0.886 lambda z / H
+    # near the lens focus (0.54 mm at 15 mm at f0; Fresnel effects make it narrowest
+    # before 18 mm; the echo energy summed over the band: 0.61 mm, and SIMUS's energy
+    # 0.5 mm off the axis at 15 mm is 0.031 x the axis's, the element sum's 0.030)
+    assert sy[0] * fw == pytest.approx(2.7, rel=0.12)
+    assert sy[2] * fw == pytest.approx(0.886 * LAMBDA * 15.0 / 5.0, rel=0.15)
     # brightest near the transmit and lens foci; 5 mm is 15-20 dB down (SIMUS point
     # targets: docs/bench-simus.md)
     assert amp[2] > 0.9 and amp[2] > 5 * amp[0] and amp[2] > 2 * amp[3]
@@ -215,7 +220,9 @@ def test_must_axial_width():
     # docs/bench-simus.md), against the Gaussian spectrum's 0.441 lambda / B = 0.116 mm
     fwhm = beam_mod.must_axial_fwhm_mm(7.6, 0.77, 1540.0)
     assert fwhm == pytest.approx(0.179, abs=0.002)
-    assert imaging.psf_from_settings(L11, 30.0).fwhm_axial_mm == pytest.approx(fwhm, rel=1e-9)
+    # plane waves: that pulse at every depth (focused lines: test_imaging_pulse.py)
+    plane = dataclasses.replace(L11, transmits=1)
+    assert imaging.psf_from_settings(plane, 30.0).fwhm_axial_mm == pytest.approx(fwhm, rel=1e-9)
 
 
 # ------------------------------------------------------------ B-mode with the beam
@@ -231,10 +238,12 @@ def test_point_targets_have_the_beam_widths():
         lateral = metrics.fwhm(image.envelope[iz], dx)
         axial = metrics.fwhm(image.envelope[iz - 40:iz + 40, ix], dz)
         sx, _, _ = image.psf.beam.at(z)
-        # exact lateral sampling of each scatterer's Gaussian: within 1 %; axial within 2 %
-        # (linear interpolation in depth, bmode._gaussian_kernel)
+        # exact lateral sampling of each scatterer's Gaussian: within 1 %; axial (the
+        # depth's own pulse, imaging.pulse) within 2 % (linear interpolation in depth,
+        # bmode._gaussian_kernel)
+        sz = np.interp(z, image.psf.beam.depth_mm, image.psf.beam.sigma_axial_table_mm)
         assert lateral == pytest.approx(sx * beam_mod.FWHM_PER_SIGMA, rel=0.01)
-        assert axial == pytest.approx(image.psf.fwhm_axial_mm, rel=0.02)
+        assert axial == pytest.approx(sz * beam_mod.FWHM_PER_SIGMA, rel=0.02)
 
 
 def test_splat_numba_equals_numpy_and_direct_sum():
