@@ -7,7 +7,7 @@ round-trips every float64 exactly.
 
 ``%g`` into bytes (:func:`format_block_bytes`, what the files are written with) is
 vectorised with NumPy (:mod:`scatterers.gformat`: 16-byte records, the zeros removed):
-48 vs 123 ms of CPU for 648k numbers against one C-level ``%`` call per block, which
+36 vs 94 ms of CPU for 648k numbers against one C-level ``%`` call per block, which
 :func:`iter_table_text` and ``precision="full"`` still use (about 0.15 us per number,
 2.3x faster than ``numpy.savetxt``).
 """
