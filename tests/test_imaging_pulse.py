@@ -29,6 +29,7 @@ SIMUS_AXIAL_MM = {2.0: 0.189, 5.0: 0.193, 10.0: 0.204, 15.0: 0.185, 20.0: 0.193,
 
 
 def table(sigma_mm, chirp=0.0):
+    """A beam's axial tables on 0-30 mm: sigma (mm) and chirp (rad/mm^2), scalars or (1501,)."""
     z = np.linspace(0.0, 30.0, 1501)
     return SimpleNamespace(depth_mm=z, sigma_axial_table_mm=np.broadcast_to(sigma_mm, z.shape),
                            axial_chirp_rad_mm2=np.broadcast_to(chirp, z.shape))
@@ -42,6 +43,17 @@ def test_banded_convolution_equals_the_fft_with_one_kernel():
     out = axial.depth_dependent_convolve(src, rows, dz, pad, n, table(0.076))
     fft = signal.fftconvolve(src, _gaussian_kernel(0.076, dz)[:, None], mode="same", axes=0)
     np.testing.assert_allclose(out, fft[pad:pad + n], atol=1e-12)
+
+
+def test_numba_loop_equals_the_blocked_products():
+    dz, pad, n = 0.025, 16, 150  # n not a multiple of the blocks' rows
+    rng = np.random.default_rng(2)
+    src = rng.standard_normal((n + 2 * pad, 5)) + 1j * rng.standard_normal((n + 2 * pad, 5))
+    rows = dz * (np.arange(n + 2 * pad) - pad)
+    beam = table(np.linspace(0.05, 0.09, 1501), np.linspace(0.0, 30.0, 1501))
+    fast = axial.depth_dependent_convolve(src, rows, dz, pad, n, beam)
+    blocked = axial.depth_dependent_convolve(src, rows, dz, pad, n, beam, use_numba=False)
+    np.testing.assert_allclose(fast, blocked, rtol=0, atol=1e-12 * np.abs(blocked).max())
 
 
 def test_each_scatterer_gets_the_kernel_of_its_own_depth():
