@@ -194,6 +194,9 @@ def main():
         "preset is P2 with h_min 0.25 mm at the footprint edges, growth 1.7, h_max 4 mm.",
         "",
     ])
+    kept = DOC.read_text().split("\n## ", 1)[1:] if DOC.exists() else []
+    if kept:  # the sections other benchmarks write (benchmarks/bench_solvers.py)
+        text = text.rstrip("\n") + "\n\n## " + kept[0]
     DOC.write_text(text)
     print(f"wrote {DOC}")
 

@@ -76,32 +76,37 @@ def test_auto_takes_the_direct_solver_where_it_fits(monkeypatch):
     assert decision.predicted_gb == pytest.approx(memory.predicted_bytes(dofs) / GB)
 
 
-def test_auto_switches_to_cg_beyond_the_direct_fraction(monkeypatch):
+def test_auto_switches_to_cg_beyond_the_direct_fraction(monkeypatch, capsys):
     dofs = fem_plan.linear_dofs(scene())
     direct = memory.predicted_bytes(dofs, "P2", "mumps")
-    iterative_need = memory.predicted_bytes(dofs, "P2", "cg-gamg")
+    auto_iterative = memory.ITERATIVE[0]
+    iterative_need = memory.predicted_bytes(dofs, "P2", auto_iterative)
     # available memory between the iterative need / 0.7 and the direct need / 0.4
     available = 0.5 * (direct / memory.DIRECT_FRACTION + iterative_need / memory.MEMORY_FRACTION)
     assert iterative_need / memory.MEMORY_FRACTION < available < direct / memory.DIRECT_FRACTION
     monkeypatch.setattr(memory, "available_bytes", lambda: available)
     p = fem_plan.make_plan(scene())
-    assert p.solver.value == "cg-gamg"
+    assert p.solver.value == auto_iterative
     assert p.solver.reason.startswith(f"auto: {dofs:,} P2 dofs, direct (mumps) predicted")
-    assert "iterative cg-gamg" in p.solver.reason
-    # the linear model takes the plan's decision, saying so in one line
+    assert f"iterative {auto_iterative}" in p.solver.reason
+    # the linear model takes the plan's decision, saying so in one stderr line
+    capsys.readouterr()
     solved = fem.solve(scene(), comm=COMM)
-    assert solved.fem_solver == "cg-gamg" and solved.krylov_iterations > 0
+    assert solved.fem_solver == auto_iterative and solved.krylov_iterations > 0
+    said = [line for line in capsys.readouterr().err.splitlines() if "FEM.Solver" in line]
+    assert said == [f"sonofem: FEM.Solver {p.solver.reason}"]
 
 
 def test_a_scene_too_large_even_iteratively_is_refused_with_the_figures(monkeypatch):
     dofs = fem_plan.linear_dofs(scene())
-    need = memory.predicted_bytes(dofs, "P2", "cg-gamg")
+    need = memory.predicted_bytes(dofs, "P2", memory.ITERATIVE[0])
     monkeypatch.setattr(memory, "available_bytes", lambda: need / 3)  # a third of it
     with pytest.raises(ph.SceneError, match="FEM.Solver") as err:
         fem_plan.make_plan(scene())
     text = str(err.value)
     # 0.7 x (need / 3) available: ceil(need / (0.7 need / 3)) = 5 nodes like this one
-    assert f"{dofs:,} P2 dofs need about {need / GB:.1f} GB with solver cg-gamg" in text
+    assert f"{dofs:,} P2 dofs need about {need / GB:.1f} GB with solver {memory.ITERATIVE[0]}" \
+        in text
     assert "needs about 5 nodes like this one (5 ranks: mpirun -n 5 with a hostfile)" in text
     assert "\n" not in text
 

@@ -1,8 +1,8 @@
 """Predicted solver memory and ``FEM.Solver "auto"``'s choice: :func:`choose_solver`.
 
-:func:`predicted_bytes` is the one memory model of the linear solvers (the plan's
-``auto`` decision, its refusal of a scene too large for the machine, ``sonofem bench``'s
-configuration filter and the organ-scale benchmarks call it):
+:func:`predicted_bytes` is the memory model of the FEM solvers (the plan's ``auto``
+decision and its refusal of a scene too large for the machine call it; ``sonofem bench``
+keeps its own copy of the MUMPS fit, sonofem/bench_configs.py):
 
 - direct (``mumps``): the MUMPS fit of ``sonofem bench`` (docs/bench-tradeoff.md),
   ``242 MB x (dofs / 27,531)^1.32`` for P2, 1.2 x that for TH, plus :data:`RANK_BYTES`
@@ -86,14 +86,20 @@ def predicted_bytes(dofs: int, element: str = "P2", solver: str = "mumps",
 
 
 def available_bytes() -> float:
-    """``MemAvailable`` of this node (``/proc/meminfo``), bytes; inf when unknown."""
+    """``MemAvailable`` of this node (``/proc/meminfo``), bytes.
+
+    Without ``/proc`` (a bare chroot): the physical memory (``sysconf``); inf if unknown.
+    """
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
             if line.startswith("MemAvailable:"):
                 return float(line.split()[1]) * 1024.0
     except OSError:
         pass
-    return math.inf
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
 
 
 def ranks_per_node(ranks: int) -> int:
