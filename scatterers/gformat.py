@@ -82,6 +82,8 @@ def _group_tables() -> tuple[np.ndarray, np.ndarray]:
 
 
 _HIGH, _LOW = _group_tables()
+#: the tables' row offset (1000 p) of x + 1 digits before the point, x + 1 = 0 .. 6
+_ROW = np.arange(7, dtype=np.int64) * 1000
 _I = np.arange(1000)
 _TRAILING = (_I % 10 == 0).astype(np.int8) + (_I % 100 == 0) + (_I == 0)
 #: significant digits of 1000 h + l: by h when l == 0 (0 for h == 0), by l otherwise
@@ -166,8 +168,7 @@ def _block(table: np.ndarray) -> bytes:
     lo = mi - hi * 1000
     sig = np.where(lo == 0, _SIG_HIGH.take(hi), _SIG_LOW.take(lo))
     x1 = x + 1  # digits before the point (x >= 0)
-    row = np.clip(x1, 0, 6).astype(np.int64)
-    row *= 1000
+    row = _ROW.take(x1, mode="clip")
     digits = _HIGH.take(row + hi) | _LOW.take(row + lo)
     # bytes kept: the significant digits and the point, or the integer part's digits
     keep = np.where(sig > x1, sig + (x >= 0), x1)

@@ -201,14 +201,21 @@ def cube_rotations() -> tuple[tuple[tuple[int, int, int], tuple[int, int, int]],
     centre). Index 0 is the identity; the order is fixed (lexicographic over
     permutations, then signs), so rotation indices are stable across versions.
     """
+    return _CUBE_ROTATIONS
+
+
+def _proper_signed_permutations():
+    # det of the signed permutation matrix: the permutation's parity times the signs
     out = []
     for perm in itertools.permutations(range(3)):
+        inversions = sum(perm[i] > perm[j] for i in range(3) for j in range(i + 1, 3))
         for signs in itertools.product((1, -1), repeat=3):
-            m = np.zeros((3, 3))
-            m[range(3), perm] = signs
-            if np.linalg.det(m) > 0:
+            if (-1) ** inversions * signs[0] * signs[1] * signs[2] > 0:
                 out.append((perm, signs))
     return tuple(out)
+
+
+_CUBE_ROTATIONS = _proper_signed_permutations()
 
 
 @functools.lru_cache(maxsize=64)

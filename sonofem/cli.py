@@ -449,6 +449,7 @@ def main(argv=None) -> int:
         from sonofem.scatterers_command import build_parser as scatterers_parser
 
         args = scatterers_parser().parse_args(argv[1:])
+        args.console = from_console  # the process is the command's alone
     else:
         args = build_parser().parse_args(argv)
     if hasattr(args, "depths"):

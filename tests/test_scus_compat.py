@@ -251,10 +251,38 @@ def test_command_imports_nothing_heavy(tmp_path):
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(REF["files"]["scene"]))
     heavy = ("dolfinx", "matplotlib", "numba", "h5py", "scipy", "ufl", "petsc4py", "mpi4py",
-             "asyncio", "multiprocessing", "pymust", "PIL", "pyvista")
+             "asyncio", "multiprocessing", "pymust", "PIL", "pyvista", "phantoms.interrupt",
+             "scatterers.deform", "scatterers.analysis")
     code = ("import sys\nfrom sonofem import cli\n"
             f"code = cli.main(['scatterers', {str(scene)!r}, '-o', {str(tmp_path / 'o.txt')!r}])\n"
             f"print(code, [m for m in {heavy!r} if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=Path(__file__).parents[1]).stdout.split("\n")
     assert out[-2] == "0 []", out
+
+
+def test_console_command_ends_after_the_file_with_its_output(tmp_path):
+    # From the console (argv None) the process ends once the file is written, without
+    # the interpreter's teardown (os._exit): the status, the stdout line and the warning
+    # still arrive through pipes, and the file is the one cli.main(argv) writes.
+    import subprocess
+    import sys
+
+    scene_dict = json.loads(json.dumps(REF["files"]["scene"]))
+    scene_dict["Grid"]["Dimension"]["x"] += 0.5  # a warning on stderr
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(scene_dict))
+    console = tmp_path / "console.txt"
+    code = ("import sys\nfrom sonofem.cli import main\n"
+            f"sys.argv = ['sonofem', 'scatterers', {str(scene)!r}, '-o', {str(console)!r}]\n"
+            "sys.exit(main())")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=Path(__file__).parents[1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SceneWarning)
+        assert cli.main(["scatterers", str(scene), "-o", str(tmp_path / "argv.txt")]) == 0
+    count = len((tmp_path / "argv.txt").read_text().splitlines()) - 83
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == f"{count} scatterers -> {console} (SPACE)\n"
+    assert "is not a whole number: truncated" in done.stderr
+    assert console.read_bytes() == (tmp_path / "argv.txt").read_bytes()
