@@ -144,9 +144,10 @@ def test_a_krylov_solve_that_does_not_converge_says_so_in_one_line():
 
 
 def test_cli_refuses_an_oversized_scene_before_the_mesh(tmp_path):
-    # 0.01 x the fast preset's element sizes: ~10^11 dofs, beyond any machine's memory
+    # 0.002 x the fast preset's element sizes: 3,762,569,475 P2 dofs (fem.plan.linear_dofs),
+    # about 9.8 TB with CG + AMG: beyond any one machine's memory
     path = tmp_path / "huge.json"
-    path.write_text(json.dumps(small(0.1, Resolution=0.01)))
+    path.write_text(json.dumps(small(0.1, Resolution=0.002)))
     res = subprocess.run([sys.executable, "-m", "sonofem.cli", "run", str(path), "-o",
                           str(tmp_path / "out"), "--quiet"], capture_output=True, text=True,
                          cwd=ROOT, timeout=300)
