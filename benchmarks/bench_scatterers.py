@@ -14,9 +14,12 @@ What is printed (tables in docs/bench-scatterers.md):
   the shared machine disturbs least; the wall time is also printed.
 - numba start-up: a fresh process with an empty cache (compile), and a fresh
   process with the cache filled (import numba + load the kernels).
-- end to end: ``sonofem scatterers SCENE -o FILE`` (SPACE text), process start to
-  file written, median over ``--e2e-repeats`` runs of wall and CPU time
-  (user + sys of the child, from ``os.wait4``).
+- end to end: ``sonofem scatterers SCENE -o FILE`` (SPACE and RAW text, ``--e2e-modes``),
+  process start to file written, median over ``--e2e-repeats`` runs of wall and CPU
+  time (user + sys of the child, GNU time or ``os.wait4``); with ``--scus PATH`` SCUS
+  runs on the same scene after each sonofem run and the ratios are paired. sonofem runs
+  with bytecode caching on (``PYTHONDONTWRITEBYTECODE`` removed from its environment:
+  the warm-up round writes the caches an installed package has).
 - a 10^12-cell grid (1 m cube, 0.1 mm cells): time and tracemalloc peak.
 - ``--tiles``: dart vs dart-relaxed: minimum toroidal distance of the 27-point
   tile and mean nearest-neighbour distance of the thesis zone's scatterers over 8
@@ -201,7 +204,7 @@ def _run(cmd, env=None) -> tuple[float, float, float]:
     return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
 
 
-def end_to_end(repeats: int, scus: str | None = None, mode: str = "SPACE") -> list[str]:
+def end_to_end(repeats: int, scus: str | None = None, modes=("SPACE", "RAW")) -> list[str]:
     """``sonofem scatterers`` from process start to file written, and SCUS alternately.
 
     With ``scus`` (a SCUS binary), each round runs sonofem then SCUS on the same scene
@@ -212,7 +215,9 @@ def end_to_end(repeats: int, scus: str | None = None, mode: str = "SPACE") -> li
             "SCUS CPU s | SCUS wall s | SCUS peak MiB | CPU ratio | wall ratio |",
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     exe = Path(sys.executable).with_name("sonofem")
-    for name, samples in (("27/cell", 27), ("125/cell", 125)):
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    for mode, (name, samples) in ((m, c) for m in modes
+                                  for c in (("27/cell", 27), ("125/cell", 125))):
         with tempfile.TemporaryDirectory() as tmp:
             scene = json.loads((SCENES / f"scus_speed_{samples}.json").read_text())
             scene["OutFile"] = {"Mode": mode, "Name": str(Path(tmp) / "scus.txt")}
@@ -222,7 +227,7 @@ def end_to_end(repeats: int, scus: str | None = None, mode: str = "SPACE") -> li
             ours = [str(exe), "scatterers", str(path), "-o", str(out), "--overwrite"]
             a, b = [], []
             for i in range(repeats + 1):  # the first round warms the caches
-                ra = _run(ours)
+                ra = _run(ours, env)
                 rb = _run([scus, str(path)], dict(os.environ, OMP_NUM_THREADS="1")) if scus \
                     else None
                 if i:
@@ -352,6 +357,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--e2e-repeats", type=int, default=5)
+    parser.add_argument("--e2e-modes", default="SPACE,RAW",
+                        help="text modes of the end-to-end table, comma-separated")
     parser.add_argument("--speckle", action="store_true", help="speckle SNR per tile")
     parser.add_argument("--tiles", action="store_true", help="tile spacing statistics")
     parser.add_argument("--deform", action="store_true", help="deformation update rows")
@@ -361,6 +368,7 @@ def main() -> None:
                         "extraction in process (docs/bench-scatterers.md): run alternately")
     parser.add_argument("--only-e2e", action="store_true", help="the end-to-end table only")
     args = parser.parse_args()
+    modes = tuple(m.strip().upper() for m in args.e2e_modes.split(",") if m.strip())
     from importlib.metadata import version
 
     print(f"# machine: nproc={os.cpu_count()}, CPU: {cpu_model()}, numpy {np.__version__}, "
@@ -372,15 +380,15 @@ def main() -> None:
         print("\n".join(in_process_vs_scus(args.repeats, args.scus_extract)) + "\n")
     if args.only_e2e and args.e2e_repeats > 0:
         print("## end to end: sonofem scatterers vs SCUS, whole process (target: <= SCUS)\n")
-        print("\n".join(end_to_end(args.e2e_repeats, args.scus)) + "\n")
+        print("\n".join(end_to_end(args.e2e_repeats, args.scus, modes)) + "\n")
     if args.only_e2e:
         return
     print("## in process, Cube weighting (target: CPU <= 0.7 x SCUS)\n")
     print("\n".join(in_process(args.repeats)) + "\n")
     print("## numba start-up (fresh processes, 27/cell case)\n")
     print("\n".join(startup()) + "\n")
-    print("## end to end: sonofem scatterers, SPACE text (target: <= SCUS)\n")
-    print("\n".join(end_to_end(args.e2e_repeats, args.scus)) + "\n")
+    print("## end to end: sonofem scatterers, text output (target: <= SCUS)\n")
+    print("\n".join(end_to_end(args.e2e_repeats, args.scus, modes)) + "\n")
     print("## 10^12-cell grid (1 m cube, 0.1 mm cells), thesis zone, 8/cell (SCUS aborts)\n")
     print("\n".join(tera(max(3, args.repeats // 3))) + "\n")
     if args.tiles:
