@@ -158,6 +158,13 @@ def expected(cell: Cell) -> Outcome:
       mesh has 1,930,149 (contact, turned) to 2,313,441 (prescribed, rocked) P2 dofs
       (measured with fem.solvers.limits.tensor_mesh_dofs), above the 1,000,000 of
       ``fem.solvers.limits.MAX_DIRECT_DOFS``; aligned it has 488,835 and runs;
+    - ``sweep --path`` of the linear probe response at ``accurate`` is refused before its mesh
+      (``FEM.Preset``): on this block the precompute has 578,421 dofs and 2,737 top dofs
+      aligned (1,141,209 and 5,313 turned; fem.realtime.plan.ResponsePlan.estimate), predicted
+      27 GB (fem/realtime/memory.py), above 0.7 x the :data:`MACHINE_BYTES` the tests give
+      (it ran the 24 GB machine out of memory before the refusal), wherever ``--path``
+      takes the linear response (below); the reduced neo-Hookean response has its own
+      training budget (fem/reduced/train.py);
     - ``auto`` is linear where the neo-Hookean model cannot go (contact, turned or tilted)
       and neo-Hookean at :data:`DEPTH_MM` elsewhere (compression 0.207 > 0.07); ``--path``
       keeps the linear probe response under ``linear`` (and ``auto`` where the neo-Hookean
@@ -182,6 +189,9 @@ def expected(cell: Cell) -> Outcome:
     if (cell.preset == "accurate" and (contact or tilted) and not aligned
             and cell.command in ("run", "sweep", "elastography")):
         refused.append("FEM.Preset")  # the contact mesh is too large for a direct solve
+    if cell.command == "sweep-path" and cell.preset == "accurate" and not refused and (
+            cell.model == "linear" or (cell.model == "auto" and not aligned)):
+        refused.append("FEM.Preset")  # the linear probe response's precompute (memory)
     if refused:
         return Outcome(tuple(dict.fromkeys(refused)))
     if cell.command == "bench":
@@ -194,6 +204,23 @@ def expected(cell: Cell) -> Outcome:
     if cell.model == "neo-hookean":
         return Outcome(fem_model="neo-hookean")
     return Outcome(fem_model="neo-hookean" if aligned and not contact else "linear")
+
+
+MACHINE_BYTES = 24e9
+"""The available memory the matrix tests give the memory checks (the machine the issue-25
+failures were met on), so that a cell's outcome does not follow the load."""
+
+
+def fix_machine_memory(monkeypatch) -> None:
+    """Make every available-memory reader return :data:`MACHINE_BYTES` (pytest monkeypatch)."""
+    import importlib
+
+    for name in ("fem.realtime.memory", "fem.solvers.memory"):
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        monkeypatch.setattr(module, "available_bytes", lambda: MACHINE_BYTES)
 
 
 IGNORES = {"bench": ("model", "preset")}
@@ -235,22 +262,12 @@ def runnable(cell: Cell) -> bool:
     machine: too long for ``make test``. Those cells still pass the first test (accepted,
     no refusal, they reach the mesh), and their models run in the other presets.
 
-    Also not run, a defect left open (issue 26's precompute estimate): ``sweep --path`` at
-    ``accurate``, whose condensed probe response ran the 24 GB machine out of memory on this
-    10 x 6 x 10 mm block (2026-12-22, the kernel's OOM killer) instead of being refused
-    with its estimate. And ``elastography`` of the linear model at ``accurate``: the finer
-    mesh resolves the sharp 4 x 1 mm footprint's edge, where the linear displacement
-    gradient at 1 mm (17 % of the block) reaches 1, so the truth map ``X + u(X) = x`` is not
-    one-to-one and the command stops after the solve with that one line, exit 2 (measured
-    2026-12-22; under ``auto`` the neo-Hookean model is solved instead).
+    ``sweep --path`` at ``accurate`` (linear response) is refused (:func:`expected`); the
+    ``elastography`` of the linear model at ``accurate`` runs (the sharp face's rim, where
+    the resolved linear gradient reaches 1, has no truth: sonofem.elastography.true_motion).
     """
     if expected(cell).refused:
         return False
-    if cell.preset == "accurate" and cell.command == "sweep-path":
-        return False  # KNOWN DEFECT: the accurate probe response exhausted 24 GB (see above)
-    if cell.preset == "accurate" and cell.command == "elastography" and \
-            expected(cell).fem_model == "linear":
-        return False  # the linear truth map is not one-to-one there (see above)
     heavy = (expected(cell).fem_model == "neo-hookean" or cell.patch == "contact"
              or cell.pose in ("rocked", "rocked-turned"))
     return not (cell.preset == "accurate" and heavy and cell.command != "bench")

@@ -30,6 +30,7 @@ from tests.combination_matrix import (
     covering_cells,
     error_prefix,
     expected,
+    fix_machine_memory,
     scene_dict,
     write_inputs,
 )
@@ -58,6 +59,8 @@ def test_every_cell_is_refused_up_front_or_reaches_the_mesh(tmp_path, inputs, mo
         raise MeshBuilt
 
     monkeypatch.setattr(dolfinx.mesh, "create_mesh", trap)
+    fix_machine_memory(monkeypatch)
+    monkeypatch.setenv("SONOFEM_CACHE_DIR", str(tmp_path / "cache"))  # no response cached
     wrong = []
     cells = all_cells()
     for cell in cells:
@@ -99,6 +102,7 @@ def _recorded_model(cell, out):
 @pytest.mark.parametrize("cell", covering_cells(cell_cost), ids=lambda c: c.id)
 def test_covering_cell_runs_and_records_its_model(cell, tmp_path, inputs, monkeypatch):
     monkeypatch.setenv("SONOFEM_CACHE_DIR", str(tmp_path / "cache"))
+    fix_machine_memory(monkeypatch)
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(scene_dict(cell, inputs)))
     out = tmp_path / "out"

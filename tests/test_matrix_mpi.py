@@ -17,7 +17,15 @@ import pytest
 from mpi4py import MPI
 
 from sonofem import cli
-from tests.combination_matrix import Cell, argv, error_prefix, expected, scene_dict, write_inputs
+from tests.combination_matrix import (
+    Cell,
+    argv,
+    error_prefix,
+    expected,
+    fix_machine_memory,
+    scene_dict,
+    write_inputs,
+)
 
 pytestmark = pytest.mark.mpi
 
@@ -32,6 +40,7 @@ REFUSALS = [
     Cell("volume", "neo-hookean", "prescribed", "turned", "fast", "sweep"),
     Cell("primitives", "auto", "prescribed", "rocked", "fast", "sweep-forces"),
     Cell("dicom", "linear", "contact", "aligned", "fast", "sweep-path"),
+    Cell("primitives", "linear", "prescribed", "aligned", "accurate", "sweep-path"),  # memory
 ]
 
 
@@ -64,7 +73,9 @@ def test_refused_cell_under_mpi_says_it_once(cell, inputs, monkeypatch):
         raise AssertionError("a refused cell built a mesh")
 
     monkeypatch.setattr(dolfinx.mesh, "create_mesh", trap)
+    fix_machine_memory(monkeypatch)
     base = _shared_dir(comm)
+    monkeypatch.setenv("SONOFEM_CACHE_DIR", str(base / "cache"))
     scene = base / "scene.json"
     if comm.rank == 0:
         scene.write_text(json.dumps(scene_dict(cell, inputs)))

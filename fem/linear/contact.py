@@ -539,6 +539,27 @@ def build(scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD, patch=None,
     as the rounded face reaches at ``max_depth_mm`` (:mod:`fem.mesh.contact_band`). Twisted for
     a turned footprint (:mod:`fem.mesh.turn`).
     """
+    m = contact_mesh(scene, max_depth_mm, mesh=mesh, **overrides)
+    volume = Volume(scene.grid, scene.phantom, m["probe"], m["sizes"], symmetry=m["symmetry"],
+                    axes_mm=m["axes"], comm=comm)
+    return ContactFEM(volume, edge_radius_mm=m["radius"], element=m["element"],
+                      patch=patch or "contact", gap=gap, contact=m["resolved"].contact)
+
+
+def contact_mesh(scene, max_depth_mm: float, *, mesh="auto", **overrides) -> dict:
+    """What :func:`build` meshes, decided and size-checked without a mesh (no solve).
+
+    Returns
+    -------
+    dict
+        ``resolved``, ``radius`` (mm), ``probe``, ``symmetry``, ``sizes``, ``axes`` (3 node
+        arrays, mm), ``element`` and ``dofs``.
+
+    Raises
+    ------
+    phantoms.SceneError
+        ``FEM.Preset``: a mesh beyond :data:`fem.solvers.limits.MAX_DIRECT_DOFS`.
+    """
     from fem import presets
     from fem.mesh.contact_band import ROUNDED_FACE_PRESETS, contact_axes
     from fem.mesh.probe import Probe
@@ -562,15 +583,12 @@ def build(scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD, patch=None,
         sizes, margin = presets.resolve(coarse).sizes, 0.0
     axes = contact_axes(scene.grid, scene.phantom, probe.reference(), sizes, symmetry, margin)
     element = settings.element or "P2"
-    check_direct_size(  # before the mesh (issue 25: 1.93M dofs, then MUMPS INFOG(1) -13)
+    dofs = check_direct_size(  # before the mesh (issue 25: 1.93M dofs, then MUMPS INFOG -13)
         axes, element, f"the contact mesh of FEM.Preset {settings.preset!r}"
         + (f" (a contact band of {sizes.h_min_mm:g} mm elements under the {radius:g} mm "
            "rounded face)" if margin > 0 else ""),
         'use FEM.Preset "balanced" (the contact mesh without a band: 0.10 % in force and 19 '
         'um from the finest banded mesh, docs/bench-poses.md) or a larger FEM.Resolution',
         system="the contact model's stiffness", error=lambda m: SceneError(m, "FEM.Preset"))
-    volume = Volume(scene.grid, scene.phantom, probe, sizes, symmetry=symmetry,
-                    axes_mm=axes, comm=comm)
-    del MAX_TILT_DEG
-    return ContactFEM(volume, edge_radius_mm=radius, element=element,
-                      patch=patch or "contact", gap=gap, contact=r.contact)
+    return {"resolved": r, "radius": radius, "probe": probe, "symmetry": symmetry,
+            "sizes": sizes, "axes": axes, "element": element, "dofs": dofs}

@@ -38,7 +38,7 @@ from fem.linear.model import ELEMENT_DEGREE, check_depth
 from fem.mesh.probe import Probe
 from fem.mesh.turn import TurnMap
 from fem.mesh.volume import Volume, mirror_reflect
-from fem.realtime import cache
+from fem.realtime import cache, memory
 from fem.realtime.plan import MARGIN_PER_MM_DEPTH, ResponsePlan, plan_response, turn_parameters
 from fem.realtime.points import BoxField, PointTable, PointValues
 from fem.realtime.precompute import TwistedVolume, compute_columns
@@ -314,7 +314,9 @@ class ProbeResponse:
         Raises
         ------
         phantoms.SceneError
-            For element TH, a footprint off the top face, a bad depth.
+            For element TH, a footprint off the top face, a bad depth; a precompute
+            predicted not to fit the memory (:func:`fem.realtime.memory.check_precompute`,
+            ``FEM.Preset``, before the mesh).
         """
         plan = plan_response(scene, centres_mm, max_depth_mm=max_depth_mm, sizes=sizes)
         key = cache.cache_key(plan.description(scene.phantom))
@@ -326,6 +328,7 @@ class ProbeResponse:
                 arrays, attrs = hit
                 attrs = dict(attrs, read_s=time.perf_counter() - start)
                 return cls(arrays, attrs, key=key, from_cache=True, cache_path=path)
+        memory.check_precompute(memory.plan_estimate(plan), scene.fem.preset)  # before the mesh
         arrays, attrs = _precompute(scene, plan)
         attrs["max_depth_mm"] = float(max_depth_mm)
         attrs["scene_sha256"] = plan.scene_fingerprint(scene)

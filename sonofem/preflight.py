@@ -1,0 +1,85 @@
+"""What ``sonofem validate`` adds to :func:`phantoms.preflight.check`: the command's sizes.
+
+``sonofem validate SCENE --path P [--depths D]`` predicts what ``sonofem sweep SCENE --path
+P`` would refuse before its mesh: the plan of the path (:func:`fem.plan.make_plan`) and the
+memory of the condensed probe response's precompute (:mod:`fem.realtime.memory`), the
+same one-line refusal (``FEM.Preset``, exit 2) the sweep gives. Nothing is meshed or
+solved; the planner imports dolfinx (the mesh axes of the response live beside it).
+"""
+
+from __future__ import annotations
+
+from phantoms.scene import Scene
+
+
+def path_lines(scene: Scene, positions_mm, depth_mm: float, cache_dir=None) -> list[str]:
+    """The lines ``validate --path`` prints: the path's plan and its precompute's memory.
+
+    Parameters
+    ----------
+    scene : Scene
+    positions_mm : sequence
+        Lateral offsets or (x, z) centres (:func:`sonofem.realtime.parse_path`).
+    depth_mm : float
+        The path's depth, mm.
+    cache_dir : path, optional
+        The probe-response cache (default :func:`fem.realtime.cache.cache_dir`): a response
+        already there is read, not precomputed.
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    phantoms.SceneError
+        What ``sweep --path`` refuses before its mesh: the plan's refusals, the path's
+        (``positions_mm``, ``FEM.Patch``, ...) and a precompute that does not fit
+        (``FEM.Preset``, :func:`fem.realtime.memory.check_precompute`).
+    """
+    from fem.plan import make_plan
+    from fem.realtime import cache, memory
+    from fem.realtime.plan import plan_response
+    from sonofem import realtime
+
+    plan = make_plan(scene, kind="path")
+    lines = plan.lines() + [f"note       {n}" for n in plan.notes]
+    if (scene.fem.model == "neo-hookean") and depth_mm > 0:
+        return lines + ["precompute the neo-Hookean response (fem.reduced): its training "
+                        "estimate and budget are checked when it starts"]
+    centres = realtime.footprint_centres(scene, positions_mm)
+    response = plan_response(scene, centres, max_depth_mm=max(float(depth_mm), 1e-3))
+    est = memory.plan_estimate(response)
+    key = cache.cache_key(response.description(scene.phantom))
+    if cache.entry_path(key, cache_dir).is_file():
+        return lines + [f"precompute cached ({est['arrays_bytes'] / 1e9:.2g} GB of G and Z "
+                        "to read)"]
+    memory.check_precompute(est, scene.fem.preset)
+    available = memory.available_bytes()
+    return lines + [f"precompute {est['dofs']:,} dofs, {est['top_dofs']:,} top dofs: about "
+                    f"{est['peak_bytes'] / 1e9:.2g} GB predicted (G and Z "
+                    f"{est['arrays_bytes'] / 1e9:.2g} GB), {available / 1e9:.1f} GB available"]
+
+
+def model_lines(scene: Scene, plan) -> list[str]:
+    """The mesh size of the model ``run`` would solve, refused as ``run`` refuses it.
+
+    The contact model's mesh (:func:`fem.linear.contact.contact_mesh`) is checked against
+    the direct factorisation's limit (:data:`fem.solvers.limits.MAX_DIRECT_DOFS`) at the
+    scene's ``Indentation`` (a ``Force`` scene: the 5 mm ``run`` meshes for), before any
+    mesh, with the same one line (``FEM.Preset``) ``run`` gives.
+
+    Returns
+    -------
+    list of str
+        ``mesh ...`` lines (none for the other routes: their sizes are in the plan).
+    """
+    if plan.route != "contact":
+        return []
+    from fem.linear.contact import contact_mesh
+
+    height = float(scene.grid.dimension_mm[1])
+    depth = scene.indentation_mm if scene.indentation_mm is not None else min(0.95 * height, 5.0)
+    mesh = contact_mesh(scene, float(depth))
+    return [f"mesh       contact model: {mesh['dofs']:,} {mesh['element']} dofs at "
+            f"{float(depth):g} mm (direct factorisation)"]
