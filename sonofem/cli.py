@@ -67,9 +67,18 @@ def _cmd_validate(args) -> int:
     size = preflight.check(scene, allow_large=args.allow_large)
     _depth_warnings(scene)
     print(f"size       {size.text()}")
-    from fem.plan import make_plan  # the one model decision (no dolfinx, no mesh)
+    if args.path:  # what sweep --path would refuse before its mesh (plan, precompute memory)
+        from sonofem import realtime
+        from sonofem.preflight import path_lines
 
-    print("\n".join(make_plan(scene).lines()))
+        depth = _path_depth(scene, args, parse_depths(args.depths))
+        print("\n".join(path_lines(scene, realtime.parse_path(args.path), depth)))
+    else:
+        from fem.plan import make_plan  # the one model decision (no dolfinx, no mesh)
+        from sonofem.preflight import model_lines
+
+        plan = make_plan(scene)
+        print("\n".join(plan.lines() + model_lines(scene, plan)))  # sizes refused as run does
     print("scene is valid")
     if args.view:
         from sonofem.view import render_scene
@@ -316,6 +325,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-large", action="store_true",
                    help="accept frames above the scatterer-count limit (README, Size guard)")
     p.add_argument("--view", metavar="PNG", help="also render the scene in 3D to this PNG")
+    p.add_argument("--path", default=None,
+                   help="check `sweep --path PATH` too: its plan and the probe response's "
+                   "precompute memory (refused as the sweep would)")
+    p.add_argument("--depths", default=None, help="the path's depth, mm (as for sweep --path)")
     p.set_defaults(func=_cmd_validate)
 
     def common(p, output_help):

@@ -37,16 +37,19 @@ def path_lines(scene: Scene, positions_mm, depth_mm: float, cache_dir=None) -> l
         (``positions_mm``, ``FEM.Patch``, ...) and a precompute that does not fit
         (``FEM.Preset``, :func:`fem.realtime.memory.check_precompute`).
     """
-    from fem.plan import make_plan
+    from fem.plan import linear_only, make_plan, requested_model
     from fem.realtime import cache, memory
     from fem.realtime.plan import plan_response
     from sonofem import realtime
 
     plan = make_plan(scene, kind="path")
-    lines = plan.lines() + [f"note       {n}" for n in plan.notes]
-    if (scene.fem.model == "neo-hookean") and depth_mm > 0:
-        return lines + ["precompute the neo-Hookean response (fem.reduced): its training "
-                        "estimate and budget are checked when it starts"]
+    lines = plan.lines()
+    reduced = ("precompute the neo-Hookean response (fem.reduced): its training estimate and "
+               "budget are checked when it starts")
+    name = requested_model(scene)
+    maybe = name == "auto" and depth_mm > 0 and linear_only(scene) is None
+    if name == "neo-hookean" and depth_mm > 0:
+        return lines + [reduced]
     centres = realtime.footprint_centres(scene, positions_mm)
     response = plan_response(scene, centres, max_depth_mm=max(float(depth_mm), 1e-3))
     est = memory.plan_estimate(response)
@@ -54,11 +57,18 @@ def path_lines(scene: Scene, positions_mm, depth_mm: float, cache_dir=None) -> l
     if cache.entry_path(key, cache_dir).is_file():
         return lines + [f"precompute cached ({est['arrays_bytes'] / 1e9:.2g} GB of G and Z "
                         "to read)"]
-    memory.check_precompute(est, scene.fem.preset)
     available = memory.available_bytes()
-    return lines + [f"precompute {est['dofs']:,} dofs, {est['top_dofs']:,} top dofs: about "
-                    f"{est['peak_bytes'] / 1e9:.2g} GB predicted (G and Z "
-                    f"{est['arrays_bytes'] / 1e9:.2g} GB), {available / 1e9:.1f} GB available"]
+    line = (f"precompute {est['dofs']:,} dofs, {est['top_dofs']:,} top dofs: about "
+            f"{est['peak_bytes'] / 1e9:.2g} GB predicted (G and Z "
+            f"{est['arrays_bytes'] / 1e9:.2g} GB), {available / 1e9:.1f} GB available")
+    if maybe:  # sweep decides with one linear solve (sonofem.realtime_reduced.path_model)
+        return lines + [f"precompute FEM.Model auto: the linear probe response if the linear "
+                        f"solution at {depth_mm:g} mm stays in its range (one solve when the "
+                        "sweep starts), else " + reduced.removeprefix("precompute "),
+                        line + (" (refused if the linear response is taken)" if
+                                est["peak_bytes"] > memory.MEMORY_FRACTION * available else "")]
+    memory.check_precompute(est, scene.fem.preset, available)
+    return lines + [line]
 
 
 def model_lines(scene: Scene, plan) -> list[str]:

@@ -110,3 +110,24 @@ def test_estimate_is_near_the_measured_peak(tmp_path, preset, pose, measured_gb)
     scene = phantoms.load_scene(block_scene(tmp_path, preset=preset, pose=pose))
     est = precompute_estimate(scene, realtime.footprint_centres(scene, [-0.5, 0, 0.5]), 1.0)
     assert 0.9 * measured_gb <= est["peak_bytes"] / 1e9 <= 1.35 * measured_gb
+
+
+@pytest.mark.parametrize(("pose", "dofs"), [("turned", "1,930,149"), ("aligned", "488,835")])
+def test_validate_shows_the_contact_models_direct_size_refusal(machine, capsys, pose, dofs):
+    # the contact model at accurate: the turned probe's banded mesh has 1,930,149 P2 dofs, the
+    # aligned one 488,835 (fem.solvers.limits.tensor_mesh_dofs of fem.linear.contact
+    # .contact_mesh's axes): refused above MAX_DIRECT_DOFS (1,000,000) as `run` refuses it
+    path = machine / f"contact-{pose}.json"
+    cell = Cell("primitives", "linear", "contact", pose, "accurate", "run")
+    path.write_text(json.dumps(scene_dict(cell, {})))
+    status = cli.main(["validate", str(path)])
+    captured = capsys.readouterr()
+    if pose == "turned":
+        assert status == cli.EXIT_USAGE
+        lines = [ln for ln in captured.err.splitlines() if ln.startswith("sonofem: error:")]
+        assert len(lines) == 1 and lines[0].startswith(
+            f"sonofem: error: {path}: FEM.Preset: the contact mesh of FEM.Preset 'accurate'")
+        assert f"{dofs} P2 dofs, more than the 1,000,000" in lines[0]
+    else:
+        assert status == 0
+        assert f"mesh       contact model: {dofs} P2 dofs at 1 mm" in captured.out
