@@ -16,7 +16,8 @@ numba kernel (or loads it from its cache).
 ``--scanner`` (issue 30; implies ``--probe L11-5v`` unless given) times, alternated
 call by call on the same 160k scatterers at the thesis size, the single focus at
 mid-zone without TGC and ``TGC "auto"`` with two focal zones (5 and 10 mm), and
-prints both medians and their ratio. Target: <= 60 ms with TGC and two zones.
+prints both medians (wall; and the process's CPU time, less sensitive to a shared
+machine's load) and their ratio. Target: <= 60 ms with TGC and two zones.
 """
 
 from __future__ import annotations
@@ -75,20 +76,24 @@ def scanner(probe, repeats, rng):
              'TGC "auto", focal zones 5 + 10 mm': settings_for_probe(
                  probe, base, tgc="auto", transmit_focus_mm=(5.0, 10.0))}
     times = {k: [] for k in cases}
+    cpu = {k: [] for k in cases}
     for s in cases.values():  # warm-up: beam tables, numba kernel
         imaging.simulate_bmode(positions, amplitudes, width_mm=width, depth_mm=depth, settings=s)
     for _ in range(repeats):
         for name, s in cases.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             imaging.simulate_bmode(positions, amplitudes, width_mm=width, depth_mm=depth,
                                    settings=s)
             times[name].append(time.perf_counter() - start)
-    print(f"| {probe}, thesis 12x15 mm, 160,000 scatterers | median ms | min ms |")
-    print("|---|---:|---:|")
+            cpu[name].append(time.process_time() - start_cpu)
+    print(f"| {probe}, thesis 12x15 mm, 160,000 scatterers | median ms | min ms | "
+          "median CPU ms |")
+    print("|---|---:|---:|---:|")
     medians = []
     for name, t in times.items():
         medians.append(statistics.median(t))
-        print(f"| {name} | {medians[-1] * 1e3:.1f} | {min(t) * 1e3:.1f} |")
+        print(f"| {name} | {medians[-1] * 1e3:.1f} | {min(t) * 1e3:.1f} | "
+              f"{statistics.median(cpu[name]) * 1e3:.1f} |")
     ratios = [b / a for a, b in zip(*times.values(), strict=True)]
     print(f"\nratio (zones + TGC / single), median of paired calls: "
           f"{statistics.median(ratios):.3f}")

@@ -102,20 +102,23 @@ def on_axis_spectrum(depth_mm, frequency_mhz, *, centre_frequency_mhz, bandwidth
     y = np.asarray(elevation_mm, dtype=float)[:, None, None]
 
     def elements_sum(x, z, reference):
-        """(ny, nf): the elements ``x`` summed."""
+        """(ny, nf): the elements ``x`` summed (a point under the line: ``+-x`` alike)."""
+        x, count = np.unique(np.round(np.abs(x), 9), return_counts=True)
+        reference = np.sqrt(x * x + transmit_focus_mm**2) + (z - transmit_focus_mm) if (
+            reference == "transmit") else np.sqrt(x * x + z * z)
         r = np.sqrt(x * x + z * z)
         directivity = element_directivity(x / r, z / r, k[:, None], element_width_mm or 0.0)
         # the bare lens integral: strip_factor without its (j lambda r)^(-1/2) spreading
         lens = strip_factor(y, r[None, None, :], lam[None, :, None], element_height_mm,
                             elevation_focus_mm) * np.sqrt(1j * lam[:, None] * r[None, :])
         phase = np.exp(1j * k[:, None] * (r - reference)[None, :])
-        return (directivity * phase / r[None, :] * lens).sum(axis=2)
+        return (directivity * phase * (count / r)[None, :] * lens).sum(axis=2)
 
     out = np.empty((z_all.size, y.shape[0], f.size), dtype=complex)
     for i, z in enumerate(z_all):
         xr = xe[np.abs(xe) <= max(z / (2.0 * f_number_receive), pitch_mm / 2.0) + 1e-9]
-        tx = elements_sum(xt, z, np.sqrt(xt**2 + transmit_focus_mm**2) + (z - transmit_focus_mm))
-        rx = elements_sum(xr, z, np.sqrt(xr**2 + z * z))
+        tx = elements_sum(xt, z, "transmit")
+        rx = elements_sum(xr, z, "receive")
         out[i] = w * tx * rx
     return out
 
