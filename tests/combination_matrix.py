@@ -161,7 +161,7 @@ def expected(cell: Cell) -> Outcome:
     - ``sweep --path`` of the linear probe response at ``accurate`` is refused before its mesh
       (``FEM.Preset``): on this block the precompute has 578,421 dofs and 2,737 top dofs
       aligned (1,141,209 and 5,313 turned; fem.realtime.plan.ResponsePlan.estimate), predicted
-      27 GB (fem/realtime/memory.py), above 0.7 x the :data:`MACHINE_BYTES` the tests give
+      22 GB (fem/realtime/memory.py), above 0.7 x the :data:`MACHINE_BYTES` the tests give
       (it ran the 24 GB machine out of memory before the refusal), wherever ``--path``
       takes the linear response (below); the reduced neo-Hookean response has its own
       training budget (fem/reduced/train.py);

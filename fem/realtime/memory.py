@@ -7,8 +7,9 @@ kept in float64 for the frames. At ``FEM.Preset "accurate"`` on a 10 x 6 x 10 mm
 ran a 24 GB machine out of memory (issue 25): :func:`check_precompute` now refuses it
 before the mesh, with the predicted and the available memory and what to do.
 
-The model (:func:`precompute_estimate`), fitted to the peak resident memory of the whole
-command (``benchmarks/bench_precompute_memory.py``, docs/benchmarks.md):
+The model (:func:`precompute_estimate`), fitted by least squares to the peak resident
+memory of the whole command at 18.5k-248k dofs (``benchmarks/bench_precompute_memory.py``,
+docs/benchmarks.md "Precompute memory": predictions -11 % to +26 % of the measured peaks):
 
     peak = BASE_BYTES + FACTOR_BYTES_AT_100K x (dofs / 1e5)^FACTOR_EXPONENT
            + ARRAY_COPIES x (G + Z)
@@ -23,17 +24,19 @@ from pathlib import Path
 
 from phantoms.errors import SceneError
 
-BASE_BYTES = 0.25e9
-"""Python, dolfinx, PETSc and the scene before the precompute (measured 0.3-0.45 GB)."""
+BASE_BYTES = 0.3e9
+"""Python, dolfinx, PETSc, the scene and the frames' other arrays (fitted: 0.30 GB)."""
 
-FACTOR_BYTES_AT_100K = 1.33e9
-FACTOR_EXPONENT = 1.43
-"""MUMPS's factorisation of the bottom-clamped P2 stiffness, ``FACTOR_BYTES_AT_100K x
-(dofs / 1e5)^FACTOR_EXPONENT`` (INFOG(22), the memory MUMPS reports using)."""
+FACTOR_BYTES_AT_100K = 0.9e9
+FACTOR_EXPONENT = 1.25
+"""Resident memory of MUMPS's factorisation of the bottom-clamped P2 stiffness,
+``FACTOR_BYTES_AT_100K x (dofs / 1e5)^FACTOR_EXPONENT``: MUMPS's own figure (INFOG(22)) fits
+``0.76 GB x (dofs / 1e5)^1.25`` from 18.5k to 248k dofs, and the peak 1.19 x that."""
 
-ARRAY_COPIES = 1.4
-"""Peak bytes per byte of ``G`` and ``Z``: the arrays, the cache write, the frames' slab
-of ``Z`` (or their point table, up to 1.25 x ``Z``)."""
+ARRAY_COPIES = 1.8
+"""Peak bytes per byte of ``G`` and ``Z`` (fitted: 1.79): the arrays themselves, and the
+frames' slab of ``Z`` (:meth:`fem.realtime.response.ProbeResponse.unit_patch`) or their point
+table (up to 1.25 x ``Z``, :data:`sonofem.realtime.POINT_TABLE_MAX_RATIO`)."""
 
 MEMORY_FRACTION = 0.7
 """Most of the available memory a precompute may be predicted to use (other processes
