@@ -8,7 +8,8 @@ and the ``0.000`` prefix of numbers below 1 in the first 8 bytes; the 6 signific
 digits (trailing zeros removed), the decimal point and the separator in the last 8;
 the unused bytes 0. The file's text is the records' bytes without the zeros.
 
-The decimal exponent ``x`` comes from the binary one (``frexp``) and one comparison;
+The decimal exponent ``x`` comes from the binary one (the float's exponent bits) and one
+comparison;
 the 6 digits are ``m = rint(|v| 10^(5 - x))``, exact but for one rounding of the
 product (half an ulp of ``m``, below 1e-10); the digits, with the point inserted, are
 read from two tables of 3-digit groups. Numbers whose ``m`` is within 1e-6 of a tie
@@ -31,19 +32,24 @@ above glibc's 128 KiB mmap threshold), 2^11 70-77 ms (the per-call cost of NumPy
 operations)."""
 FALLBACK_SHARE = 0.05
 _U = np.uint64
-_E2_MIN, _E2_MAX = -16, 23  # frexp exponents with a fixed-notation number (others clip)
+_K_MIN, _K_MAX = -20, 25  # binary exponents around the fixed-notation decades
 
 
 def _exponent_tables() -> tuple[np.ndarray, np.ndarray]:
-    """x0 = floor(log10 2^(e - 1)) and the double nearest 10^(x0 + 1), per frexp exponent e.
+    """x0 = floor(log10 2^k) and the double nearest 10^(x0 + 1), per biased exponent k + 1023.
 
-    ``|v|`` in [2^(e - 1), 2^e) spans less than a decade: its decimal exponent is x0, or
+    ``|v|`` in [2^k, 2^(k + 1)) spans less than a decade: its decimal exponent is x0, or
     x0 + 1 from 10^(x0 + 1) on. x0 from the digits of 2^k (no power of 2 above 1 is a
-    power of 10): ``len(str(2^k)) - 1`` for k = e - 1 >= 0, ``-len(str(2^-k))`` below.
+    power of 10): ``len(str(2^k)) - 1`` for k >= 0, ``-len(str(2^-k))`` below. Outside
+    ``_K_MIN .. _K_MAX`` (exponent form; zero, subnormals, inf, NaN) x0 is -100 or 100.
     """
-    x0 = [len(str(2**k)) - 1 if k >= 0 else -len(str(2**-k))
-          for k in range(_E2_MIN - 1, _E2_MAX)]
-    return np.array(x0, dtype=np.int8), np.array([float(f"1e{x + 1}") for x in x0])
+    x0 = np.full(2048, -100, dtype=np.int8)
+    x0[_K_MAX + 1024 :] = 100
+    nxt = np.full(2048, np.inf)
+    for k in range(_K_MIN, _K_MAX + 1):
+        x = len(str(2**k)) - 1 if k >= 0 else -len(str(2**-k))
+        x0[k + 1023], nxt[k + 1023] = x, float(f"1e{x + 1}")
+    return x0, nxt
 
 
 _X0, _NEXT_POWER = _exponent_tables()
@@ -139,10 +145,10 @@ def _block(table: np.ndarray) -> bytes:
     n, c = table.shape
     v = table.ravel()
     a = np.abs(v)
-    e = np.frexp(a)[1]
-    e -= _E2_MIN
-    x = _X0.take(e, mode="clip")
-    x += a >= _NEXT_POWER.take(e, mode="clip")  # decimal exponent (zero: -1)
+    biased = v.view(np.int64) >> 52
+    biased &= 0x7FF  # the binary exponent + 1023
+    x = _X0.take(biased)
+    x += a >= _NEXT_POWER.take(biased)  # the decimal exponent
     m = a * _POW10.take(5 - x, mode="clip")
     mr = np.rint(m)
     with np.errstate(invalid="ignore"):  # inf, nan: set aside below
@@ -166,7 +172,10 @@ def _block(table: np.ndarray) -> bytes:
     mi = mr.astype(np.int64)
     hi = mi // 1000
     lo = mi - hi * 1000
-    sig = np.where(lo == 0, _SIG_HIGH.take(hi), _SIG_LOW.take(lo))
+    sig = _SIG_LOW.take(lo)
+    round_thousands = np.flatnonzero(lo == 0)
+    if round_thousands.size:
+        sig[round_thousands] = _SIG_HIGH.take(hi[round_thousands])
     x1 = x + 1  # digits before the point (x >= 0)
     row = _ROW.take(x1, mode="clip")
     digits = _HIGH.take(row + hi) | _LOW.take(row + lo)
@@ -175,7 +184,9 @@ def _block(table: np.ndarray) -> bytes:
     digits &= _KEEP.take(keep)
     digits |= _SEP.take(keep + _last_column(n, c))
     rec = np.empty((v.size, 2), dtype=_U)
-    rec[:, 0] = _PREFIX.take(x + np.where(np.signbit(v), 14, 4))
+    prefix = x + 4
+    prefix += np.signbit(v).view(np.int8) * np.int8(10)
+    rec[:, 0] = _PREFIX.take(prefix)
     rec[:, 1] = digits
     for i in bad.tolist():
         text = b"%g" % v[i] + (b"\n" if i % c == c - 1 else b" ")
