@@ -149,9 +149,9 @@ def _block(table: np.ndarray) -> bytes:
     biased &= 0x7FF  # the binary exponent + 1023
     x = _X0.take(biased)
     x += a >= _NEXT_POWER.take(biased)  # the decimal exponent
-    m = a * _POW10.take(5 - x, mode="clip")
-    mr = np.rint(m)
-    with np.errstate(invalid="ignore"):  # inf, nan: set aside below
+    with np.errstate(invalid="ignore"):  # inf, nan (signalling ones too): set aside below
+        m = a * _POW10.take(5 - x, mode="clip")
+        mr = np.rint(m)
         odd = np.abs(np.abs(m - mr) - 0.5) < 1e-6  # near a tie: the exact value decides
         odd |= ~(m < 1e7)  # inf, nan
     up = np.flatnonzero(mr == 1e6)  # 9.999995 -> 10

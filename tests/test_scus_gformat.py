@@ -69,6 +69,16 @@ def test_scatterer_tables_and_wide_exponents_are_python_g():
     assert format_g_bytes(wide) == python_g(wide)
 
 
+def test_random_bit_patterns_are_python_g(monkeypatch):
+    # any float64 (NaN, inf, subnormals, every exponent) through the vector pass
+    monkeypatch.setattr(gformat, "FALLBACK_SHARE", 1.0)
+    rng = np.random.default_rng(11)
+    bits = rng.integers(0, 2**64, 8_000, dtype=np.uint64, endpoint=False).view(np.float64)
+    near = (rng.random(8_000) + 0.5) * 10.0 ** rng.integers(-6, 8, 8_000)  # fixed and not
+    table = np.concatenate([bits, near]).reshape(-1, 4)
+    assert format_g_bytes(table) == python_g(table)
+
+
 def test_mostly_exponent_block_and_shapes():
     tiny = np.random.default_rng(5).uniform(0, 1e-5, (500, 4))  # every number exponent form
     assert format_g_bytes(tiny) == python_g(tiny)
