@@ -65,7 +65,7 @@ def test_neo_hookean_newton_krylov_equals_the_factorised_newton():
 
 
 def test_auto_takes_the_direct_solver_where_it_fits(monkeypatch):
-    # the small block's fast mesh: 2,079 P2 dofs, MUMPS predicted 0.3 GB (mostly the rank)
+    # the small block's fast mesh: 2,079 P2 dofs, MUMPS predicted 0.16 GB (mostly the rank)
     monkeypatch.setattr(memory, "available_bytes", lambda: 20 * GB)
     p = fem_plan.make_plan(scene(Model="auto"))
     assert p.solver.value == "mumps, then Newton if switched"
@@ -119,7 +119,8 @@ def test_memory_model_figures():
     big = memory.predicted_bytes(2_500_000) / GB
     assert 85 < big < 95  # issue 28: "about 90 GB at 2.5 M dofs"
     two = memory.predicted_bytes(2_000_000, solver="cg-gamg", ranks=2)
-    assert two == pytest.approx(2 * memory.RANK_BYTES + 2e6 * memory.ITERATIVE_BYTES_PER_DOF)
+    per_dof = memory.ITERATIVE_BYTES_PER_DOF["cg-gamg"]
+    assert two == pytest.approx(2 * memory.RANK_BYTES + 2e6 * per_dof)
     with pytest.raises(ValueError, match="no memory model"):
         memory.predicted_bytes(1000, solver="lu")
 

@@ -9,8 +9,8 @@ keeps its own copy of the MUMPS fit, sonofem/bench_configs.py):
   per rank. The factor's fill grows faster than the dofs: 1.9 GB at 134k dofs, about
   90 GB at 2.5M.
 - iterative (``cg-gamg``, ``cg-hypre``): :data:`ITERATIVE_BYTES_PER_DOF` (mesh, dof maps,
-  the assembled matrix and the multigrid hierarchy; linear in the dofs) plus
-  :data:`RANK_BYTES` per rank.
+  the assembled matrix and the multigrid hierarchy; linear in the dofs: measured flat
+  from 27k to 431k dofs) plus :data:`RANK_BYTES` per rank.
 
 Both count every rank: under ``mpirun`` the total is spread over the ranks (and nodes).
 No dolfinx here (the plan imports it).
@@ -40,12 +40,14 @@ RSS minus the imports in docs/bench-tradeoff.md (13.9k dofs 96 MB, 27.5k 242 MB,
 1417 MB, 134k 1968 MB)."""
 TH_FACTOR = 1.2
 """A Taylor-Hood system's factor against a P2 one of the same dofs."""
-ITERATIVE_BYTES_PER_DOF = 2_600.0
+ITERATIVE_BYTES_PER_DOF = {"cg-gamg": 2_400.0, "cg-hypre": 3_300.0}
 """Peak resident memory per unknown of a P2 solve by CG + AMG (mesh, function spaces,
-matrix, AMG hierarchy, solution gather), bytes: measured 2.2-2.5 kB per dof from 0.12 to
-1.1 M dofs with both AMGs (benchmarks/bench_solvers.py, docs/bench-fem.md), rounded up."""
-RANK_BYTES = 300e6
-"""Per MPI rank: Python, dolfinx, PETSc and the scene (measured 250-290 MB before the mesh)."""
+matrix, multigrid hierarchy, solution gather), bytes: measured (peak - start RSS) / dofs
+2.26 / 2.18 / 2.24 kB with GAMG and 3.02 / 3.01 kB with BoomerAMG at 27,531 / 110,577 /
+431,325 dofs (benchmarks/bench_solvers.py, docs/bench-fem.md), rounded up 7-10 %."""
+RANK_BYTES = 150e6
+"""Per MPI rank: Python, dolfinx, PETSc, the scene and the compiled forms (92 MB measured
+before the mesh, benchmarks/bench_solvers.py; 150 MB of imports in sonofem bench's fit)."""
 
 DIRECT_FRACTION = 0.4
 """``auto`` keeps the direct solver while its predicted memory is at most this fraction of
@@ -78,7 +80,7 @@ def predicted_bytes(dofs: int, element: str = "P2", solver: str = "mumps",
     """
     base = RANK_BYTES * max(int(ranks), 1)
     if solver in ITERATIVE:
-        return base + ITERATIVE_BYTES_PER_DOF * float(dofs)
+        return base + ITERATIVE_BYTES_PER_DOF[solver] * float(dofs)
     if solver not in DIRECT:
         raise ValueError(f"no memory model for solver {solver!r}")
     factor = DIRECT_BYTES_AT_27K * (float(dofs) / DIRECT_REFERENCE_DOFS) ** DIRECT_EXPONENT
