@@ -159,8 +159,9 @@ def deformed_scatterers(scene: Scene, zone, deformation):
     lat = 0 if deformation.response.lateral_axis == 0 else 2
     reach = float(deformation.max_abs_displacement_mm[lat])  # no farther laterally
     rows = region.window(lo[lat] - reach, hi[lat] + reach, float(scene.grid.cell_dim_mm))
-    region = region.scatterers.select(rows)
-    index, u = deformation.landing(region.positions_mm, lo, hi)
+    region = region.scatterers  # the window's rows are a view: no copy per frame
+    index, u = deformation.landing(region.positions_mm[rows], lo, hi)
+    index += rows.start
     moved = region.positions_mm[index] + u
     keep = scatterers.zone_contains(zone_def, moved) & np.isfinite(u).all(1)
     block = np.asarray(scene.grid.dimension_mm, float)

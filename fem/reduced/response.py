@@ -166,14 +166,12 @@ class ReducedDeformation(GradientFromDisplacement):
         hi = np.asarray(hi_mm, float) - shift
         r = self.response
         upper, lower = r.block_bounds(self._values, self._snaps, self._weights)
-        index = np.empty(len(p), np.int64)
-        out = np.empty((len(p), 3))
-        with r._work_lock:
-            node_value, stamp, frame = r._work(self._values)
+        with r._work_lock:  # work arrays kept across frames (no page faults per frame)
+            node_value, stamp, frame, index, out = r._work(self._values, len(p))
             n = _kernel().landing(self._values, r.origin_mm, 1.0 / r.step_mm, r.BLOCK, upper,
                                   lower, p, shift, lo, hi, self._snaps, self._weights,
                                   node_value, stamp, frame, index, out)
-        return index[:n], out[:n]
+            return index[:n].copy(), out[:n].copy()
 
     @property
     def file_attrs(self) -> dict:
@@ -387,15 +385,21 @@ class ReducedResponse:
 
         return self.__dict__.setdefault("_lock", threading.Lock())
 
-    def _work(self, values):
-        """Work arrays of :func:`fem.reduced.kernel.landing` for a lattice, and a new stamp."""
+    def _work(self, values, points: int):
+        """Work arrays of :func:`fem.reduced.kernel.landing`, kept across frames.
+
+        Node values and stamps for the lattice, a new stamp, and index and displacement
+        buffers for at least ``points`` points.
+        """
         work = self.__dict__.setdefault("_landing_work", {})
         shape = values.shape[:3]
         if work.get("shape") != shape:
             work.update(shape=shape, value=np.empty((*shape, 3)),
                         stamp=np.zeros(shape, np.int64), frame=0)
+        if len(work.get("index", ())) < points:
+            work.update(index=np.empty(points, np.int64), out=np.empty((points, 3)))
         work["frame"] += 1
-        return work["value"], work["stamp"], work["frame"]
+        return work["value"], work["stamp"], work["frame"], work["index"], work["out"]
 
     # -- storage ---------------------------------------------------------------------------
 
