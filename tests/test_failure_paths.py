@@ -436,20 +436,48 @@ def test_accurate_neo_hookean_with_a_rounded_face_refused_before_the_mesh(tmp_pa
     default 5 mm rounded face, meshes a contact band of 0.0625 mm elements: 1,940,715 P2
     dofs (fem.solvers.limits.tensor_mesh_dofs of the band axes, 51 x 18 x 92 nodes:
     3 * 101 * 35 * 183). Its factorisation failed after minutes (CHOLMOD error -3, then
-    SNES reason -6); now it is refused in one line naming the figures, before any mesh."""
+    SNES reason -6); with ``FEM.Solver "mumps"`` it is refused in one line naming the
+    figures, before any mesh (under the default ``auto`` it is solved by Newton-Krylov:
+    issue 28, the next test)."""
     from fem.mesh import volume
 
     def no_mesh(*args, **kwargs):
         raise AssertionError("a mesh was built")
 
     monkeypatch.setattr(volume.Volume, "__init__", no_mesh)
+    data = json.loads((EXAMPLES / "thesis_homogeneous.json").read_text())
+    data.setdefault("FEM", {})["Solver"] = "mumps"
+    scene = tmp_path / "direct.json"
+    scene.write_text(json.dumps(data))
     out = tmp_path / "out"
-    code = cli.main(["run", str(EXAMPLES / "thesis_homogeneous.json"), "-o", str(out),
-                     "--preset", "accurate", "--model", "neo-hookean", "--quiet"])
+    code = cli.main(["run", str(scene), "-o", str(out), "--preset", "accurate", "--model",
+                     "neo-hookean", "--quiet"])
     err = capsys.readouterr().err
     assert code == cli.EXIT_USAGE and len(error_lines(err)) == 1 and "Traceback" not in err
     assert "1,940,715 P2 dofs, more than the 1,000,000" in err and "rounded face" in err
     assert not out.exists()
+
+
+def test_accurate_neo_hookean_under_auto_goes_newton_krylov(tmp_path, capsys, monkeypatch):
+    """Issue 28: the same 1,940,715-dof tangent under ``FEM.Solver "auto"`` (the default) is
+    beyond the direct limit: GMRES + AMG, said in one line before the mesh (trapped here)."""
+    from fem.mesh import volume
+    from fem.solvers import memory
+
+    class Meshed(Exception):
+        pass
+
+    def no_mesh(*args, **kwargs):
+        raise Meshed
+
+    monkeypatch.setattr(volume.Volume, "__init__", no_mesh)
+    monkeypatch.setattr(memory, "available_bytes", lambda: 24e9)  # not the load
+    with pytest.raises(Meshed):
+        cli.main(["run", str(EXAMPLES / "thesis_homogeneous.json"), "-o", str(tmp_path / "out"),
+                  "--preset", "accurate", "--model", "neo-hookean", "--quiet"])
+    said = [line for line in capsys.readouterr().err.splitlines() if "FEM.Solver" in line]
+    assert len(said) == 1 and "1,940,715 P2 dofs, too large for a direct factorisation" in \
+        said[0] and "Newton-Krylov (gmres-gamg)" in said[0], said
 
 
 # -- smaller items (finding 8) ---------------------------------------------------------------
