@@ -103,7 +103,8 @@ def test_cli_sweep_along_a_path(tmp_path):
     env_cache = {"SONOFEM_CACHE_DIR": str(tmp_path / "cache")}
     res = subprocess.run(
         [sys.executable, "-m", "sonofem.cli", "sweep", str(EXAMPLES / "thesis_homogeneous.json"),
-         "--path=-2:2:2", "--depths", "2", "-o", str(out), "--preset", "fast", "--quiet"],
+         "--path=-2:2:2", "--depths", "2", "-o", str(out), "--preset", "fast", "--quiet",
+         "--model", "linear"],  # auto at 2 mm trains fem.reduced (tests/test_reduced.py)
         capture_output=True, text=True, cwd=ROOT, env={**os.environ, **env_cache},
     )
     assert res.returncode == 0, res.stderr
