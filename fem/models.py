@@ -53,6 +53,27 @@ def build_hyperelastic(scene: Scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD
     linear model's of the preset named there; otherwise the preset's with a band of small
     elements wherever the rounded face touches at ``max_depth_mm`` (:mod:`fem.mesh.contact_band`).
     """
+    m = hyperelastic_mesh(scene, max_depth_mm, **overrides)
+    element, r, radius = m["element"], m["resolved"], m["radius"]
+    amg = tangent_amg(m["axes"], element, r.solver, comm, m["what"], m["hint"])  # no mesh yet
+    volume = Volume(scene.grid, scene.phantom, m["probe"], m["sizes"], symmetry=m["symmetry"],
+                    axes_mm=m["axes"], comm=comm)
+    if amg:
+        return m["cls"](volume, element=element, contact=r.contact, edge_radius_mm=radius,
+                        amg=amg)
+    return m["cls"](volume, element=element, contact=r.contact, edge_radius_mm=radius)
+
+
+def hyperelastic_mesh(scene: Scene, max_depth_mm: float, **overrides) -> dict:
+    """What :func:`build_hyperelastic` meshes, decided without a mesh (no solve).
+
+    Returns
+    -------
+    dict
+        ``resolved``, ``radius`` (mm), ``probe``, ``symmetry``, ``sizes``, ``axes`` (3 node
+        arrays, mm), ``element``, ``cls`` (the model's class), ``dofs``, and ``what`` and
+        ``hint`` (the size refusal's words, :func:`tangent_amg`).
+    """
     from fem.mesh.symmetry import detect_symmetry
 
     settings = replace(scene.fem, **overrides) if overrides else scene.fem
@@ -73,12 +94,9 @@ def build_hyperelastic(scene: Scene, max_depth_mm: float, *, comm=MPI.COMM_WORLD
     hint = ('use FEM.Preset "balanced" (22 um from the banded reference with a rounded face, '
             'docs/bench-hyperelastic.md), FEM.EdgeRadius 0, a larger FEM.Resolution, '
             'FEM.Solver "auto" (iterative beyond the direct limit), or FEM.Model "linear"')
-    amg = tangent_amg(axes, element, r.solver, comm, what, hint)  # before the mesh
-    volume = Volume(scene.grid, scene.phantom, probe, sizes, symmetry=symmetry,
-                    axes_mm=axes, comm=comm)
-    if amg:
-        return cls(volume, element=element, contact=r.contact, edge_radius_mm=radius, amg=amg)
-    return cls(volume, element=element, contact=r.contact, edge_radius_mm=radius)
+    return {"resolved": r, "radius": radius, "probe": probe, "symmetry": symmetry,
+            "sizes": sizes, "axes": axes, "element": element, "cls": cls, "what": what,
+            "hint": hint, "dofs": tensor_mesh_dofs(axes, element)}
 
 
 def tangent_amg(axes, element: str, requested: str, comm, what: str, hint: str):

@@ -74,22 +74,49 @@ def path_lines(scene: Scene, positions_mm, depth_mm: float, cache_dir=None) -> l
 def model_lines(scene: Scene, plan) -> list[str]:
     """The mesh size of the model ``run`` would solve, refused as ``run`` refuses it.
 
-    The contact model's mesh (:func:`fem.linear.contact.contact_mesh`) is checked against
-    the direct factorisation's limit (:data:`fem.solvers.limits.MAX_DIRECT_DOFS`) at the
-    scene's ``Indentation`` (a ``Force`` scene: the 5 mm ``run`` meshes for), before any
-    mesh, with the same one line (``FEM.Preset``) ``run`` gives.
+    Before any mesh: the contact model's mesh (:func:`fem.linear.contact.contact_mesh`)
+    against the direct factorisation's limit (:data:`fem.solvers.limits.MAX_DIRECT_DOFS`,
+    ``FEM.Preset``), and the neo-Hookean model's banded mesh
+    (:func:`fem.models.hyperelastic_mesh`) against that limit with ``FEM.Solver "mumps"`` or
+    TH and against the memory (:func:`fem.plan.tangent_solver`, ``FEM.Solver``), at the
+    scene's ``Indentation`` (a ``Force`` scene: the depth ``run`` meshes for). Under ``auto``
+    a neo-Hookean mesh that would be refused is said, not refused: ``run`` then keeps the
+    linear solution.
 
     Returns
     -------
     list of str
-        ``mesh ...`` lines (none for the other routes: their sizes are in the plan).
+        ``mesh ...`` lines (none for the linear model: its size is the plan's solver line).
     """
-    if plan.route != "contact":
-        return []
-    from fem.linear.contact import contact_mesh
-
     height = float(scene.grid.dimension_mm[1])
-    depth = scene.indentation_mm if scene.indentation_mm is not None else min(0.95 * height, 5.0)
-    mesh = contact_mesh(scene, float(depth))
-    return [f"mesh       contact model: {mesh['dofs']:,} {mesh['element']} dofs at "
-            f"{float(depth):g} mm (direct factorisation)"]
+    if plan.route == "contact":
+        from fem.linear.contact import contact_mesh
+
+        depth = scene.indentation_mm if scene.indentation_mm is not None else min(
+            0.95 * height, 5.0)
+        mesh = contact_mesh(scene, float(depth))
+        return [f"mesh       contact model: {mesh['dofs']:,} {mesh['element']} dofs at "
+                f"{float(depth):g} mm (direct factorisation)"]
+    if plan.route not in ("neo-hookean", "auto"):
+        return []
+    from fem import models
+    from fem.plan import mpi_ranks, tangent_solver
+    from fem.solvers.limits import check_direct_size
+    from phantoms.errors import SceneError
+
+    depth = float(scene.indentation_mm if scene.indentation_mm is not None else 0.95 * height)
+    try:
+        mesh = models.hyperelastic_mesh(scene, depth)
+        solver = mesh["resolved"].solver
+        if solver == "mumps" or mesh["element"] == "TH":
+            check_direct_size(mesh["axes"], mesh["element"], mesh["what"], mesh["hint"])
+        decision = tangent_solver(mesh["dofs"], mesh["element"], solver, mpi_ranks(),
+                                  mesh["what"])
+    except SceneError as exc:
+        if plan.route == "neo-hookean":
+            raise
+        return [f"mesh       neo-Hookean model if auto switches: refused ({exc}); run then "
+                "keeps the linear solution"]
+    return [f"mesh       neo-Hookean model{' if auto switches' * (plan.route == 'auto')}: "
+            f"{mesh['dofs']:,} {mesh['element']} dofs at {depth:g} mm; tangent "
+            f"{decision.solver}: {decision.reason}"]

@@ -131,3 +131,28 @@ def test_validate_shows_the_contact_models_direct_size_refusal(machine, capsys, 
     else:
         assert status == 0
         assert f"mesh       contact model: {dofs} P2 dofs at 1 mm" in captured.out
+
+
+@pytest.mark.parametrize("solver", ["mumps", "auto"])
+def test_validate_shows_the_neo_hookean_tangents_size(machine, capsys, solver):
+    # finding 4's scene: the thesis homogeneous scene at accurate, neo-Hookean, the default
+    # 5 mm rounded face: 1,940,715 P2 dofs (tests/test_failure_paths.py, the same figure
+    # run refuses with FEM.Solver "mumps"); under "auto" it is the iterative tangent
+    from .conftest import EXAMPLES
+
+    data = json.loads((EXAMPLES / "thesis_homogeneous.json").read_text())
+    data["FEM"].update(Preset="accurate", Model="neo-hookean", Solver=solver)
+    path = machine / f"nh-{solver}.json"
+    path.write_text(json.dumps(data))
+    status = cli.main(["validate", str(path)])
+    captured = capsys.readouterr()
+    if solver == "mumps":
+        assert status == cli.EXIT_USAGE
+        lines = [ln for ln in captured.err.splitlines() if ln.startswith("sonofem: error:")]
+        assert len(lines) == 1 and "1,940,715 P2 dofs, more than the 1,000,000" in lines[0]
+        assert "rounded face" in lines[0] and "scene is valid" not in captured.out
+    else:
+        assert status == 0
+        line = next(ln for ln in captured.out.splitlines() if ln.startswith("mesh "))
+        assert line.startswith("mesh       neo-Hookean model: 1,940,715 P2 dofs at 2.5 mm; "
+                               "tangent cg-"), line
