@@ -19,8 +19,8 @@
 # `Imaging.Probe: "L11-5v"` gives the fast convolution model a depth-dependent
 # PSF: lateral width from the array's elements (transmit aperture and focus, dynamic
 # receive at its F-number), elevation from the element height and the lens (Fresnel
-# integral), axial width from the pulse-echo spectrum (formulas and sources in
-# `imaging/beam.py`).
+# integral), axial width from the line's pulse-echo spectrum at each depth (formulas and sources in
+# `imaging/beam.py` and `imaging/pulse.py`).
 # `Imaging.Model: "simus"` runs MUST's SIMUS (pymust) and delay-and-sum on the
 # same scatterers. This notebook compares the two on a small case (point targets
 # and a small speckle patch, under a minute); the full comparison is
@@ -97,7 +97,9 @@ ax.plot(z, FWHM_PER_SIGMA * sy, label="model: elevation FWHM")
 ax.plot(DEPTHS, s_w[:, 0], "o", label="SIMUS: lateral")
 ax.plot(DEPTHS, c_w[:, 0], "x", label="convolution: lateral")
 ax.plot(DEPTHS, s_w[:, 1], "s", label="SIMUS: axial")
-ax.axhline(c_img.psf.fwhm_axial_mm, ls=":", c="k", label="model: axial FWHM")
+beam = c_img.psf.beam  # focused: the line's own pulse at each depth (imaging/pulse.py)
+ax.plot(z, FWHM_PER_SIGMA * np.interp(z, beam.depth_mm, beam.sigma_axial_table_mm), ":",
+        c="k", label="model: axial FWHM")
 ax.set_xlabel("Depth (mm)")
 ax.set_ylabel("FWHM (mm)")
 ax.set_ylim(0, 1.6)
