@@ -134,8 +134,10 @@ def rim_layer_mask(scene: Scene, points_mm) -> np.ndarray:
     from fem import presets
     from fem.evaluation.deformation import RIM_LAYER_MM
     from fem.mesh.probe import Probe
+    from phantoms.pose import MAX_TILT_DEG
 
-    probe = Probe.from_zone(scene.zone, scene.grid, presets.resolve(scene.fem).footprint_mm)
+    probe = Probe.from_zone(scene.zone, scene.grid, presets.resolve(scene.fem).footprint_mm,
+                            max_tilt_deg=MAX_TILT_DEG)  # a rocked face's outline too
     p = np.asarray(points_mm, float)
     half = np.array([probe.width_mm, probe.elevation_mm]) / 2.0
     off = np.abs(p[..., :2]) - half  # > 0 outside the footprint along that axis
