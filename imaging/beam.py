@@ -96,8 +96,9 @@ FIELD_MIN_RECEIVE_ELEMENTS = 3
 #: Elevation step of the elevation-factor table, mm.
 ELEVATION_STEP_MM = 0.05
 
-#: Elevation step of the focused transmits' element-sum elevation energy, mm.
-ELEVATION_ENERGY_STEP_MM = 0.1
+#: Elevation step of the focused transmits' element-sum elevation energy, in wavelengths
+#: (0.1 mm for L11-5v; the strip's Fresnel ripple is no finer than ``sqrt(lambda z)``).
+ELEVATION_ENERGY_STEP_WAVELENGTHS = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -324,10 +325,10 @@ def _focused_tables(z, top_mm, centre_frequency_mhz, bandwidth, speed_of_sound_m
     lam = speed_of_sound_m_s * 1e-3 / centre_frequency_mhz
     reach = element_height_mm / 2.0 * max(1.0, abs(1.0 - zf[-1] / elevation_focus_mm)) + (
         3.0 * lam * zf[-1] / element_height_mm)
-    y_half = ELEVATION_ENERGY_STEP_MM * np.arange(int(math.ceil(reach / ELEVATION_ENERGY_STEP_MM))
-                                                  + 1)
+    step_y = ELEVATION_ENERGY_STEP_WAVELENGTHS * lam
+    y_half = step_y * np.arange(int(math.ceil(reach / step_y)) + 1)
     f_el, e_el = elevation_energy(tuple(zf), tuple(y_half), *spectrum, *array)  # (nz, ny, nf)
-    dy = ELEVATION_ENERGY_STEP_MM * np.where(y_half == 0, 1.0, 2.0)
+    dy = step_y * np.where(y_half == 0, 1.0, 2.0)
     width_y = np.einsum("zyf,y->zf", e_el, dy) / e_el[:, 0, :]
     f_fine = spectrum_frequencies(centre_frequency_mhz, bandwidth)
     f_lat = band_frequencies(centre_frequency_mhz, bandwidth)[0]
