@@ -21,6 +21,10 @@ dynamic receive F# 1.5; points are moved under it (shift invariant). The model i
   their cell; the model: 4 speckle realisations (200k scatterers, 12 x 26 mm,
   elevation +-3 mm), the mean over the central 8 mm. Both in 1 mm bins from 1 to
   25 mm, each normalised to its mean over the bins, dB. Target: within 1.5 dB.
+* ``axial`` (not in the default parts): the axial FWHM of a point under the line at
+  1-25.5 mm in 0.5 mm steps (two SIMUS calls, points 1 mm apart), against the model's
+  axial kernel at each depth (the pulse of a focused line, ``imaging/pulse.py``) and
+  against the one undispersed pulse (``imaging.beam.must_axial_fwhm_mm``).
 * ``backend`` (not in the default parts): the SIMUS backend's lateral point widths
   with lines 0.05 mm apart (one column each) and 0.3 mm apart (three columns, the scan
   before issue 30), points 0.16 mm off the centre, against the reference.
@@ -184,6 +188,21 @@ def speckle_model(seeds=(0, 1, 2, 3)):
     return np.mean(sizes, axis=0), np.std(sizes, axis=0)
 
 
+def reference_axial(line):
+    """Axial FWHM (mm) of a point under the line at 1-25.5 mm, step 0.5 mm."""
+    z = line.depth_mm
+    depths, widths = [], []
+    for start in (1.0, 1.5):
+        points = np.arange(start, 25.6, 1.0)
+        iq = np.abs(line.iq([[0.0, 0.0, d] for d in points]))
+        for d in points:
+            rows = np.flatnonzero(np.abs(z - d) < 0.4)
+            depths.append(d)
+            widths.append(metrics.fwhm(iq[rows], z[1] - z[0]))
+    order = np.argsort(depths)
+    return {"depth": np.asarray(depths)[order], "fwhm": np.asarray(widths)[order]}
+
+
 def backend_widths(line_pitch_mm, columns, offset_mm):
     """The SIMUS backend's point widths (points ``offset_mm`` off the centre line), mm."""
     import dataclasses
@@ -282,6 +301,25 @@ def main(argv=None):
                          worst[0] <= 10))
         verdicts.append(("speckle size axial", "within 10 %", f"worst {worst[1]:.1f} %",
                          worst[1] <= 10))
+    if "axial" in parts:
+        from imaging.beam import FWHM_PER_SIGMA, must_axial_fwhm_mm
+
+        ax = cached("axial", lambda: reference_axial(line), args.refresh)
+        beam = imaging.psf_from_settings(MODEL, ZONE_DEPTH_MM).beam
+        model = FWHM_PER_SIGMA * np.interp(ax["depth"], beam.depth_mm, beam.sigma_axial_table_mm)
+        one = must_axial_fwhm_mm(MODEL.centre_frequency_mhz, MODEL.bandwidth,
+                                 MODEL.speed_of_sound_m_s)
+        print("\nAxial FWHM of a point under the line (mm): the model's kernel at each depth "
+              "and the one undispersed pulse\n")
+        print("| depth mm | SIMUS ref. | model | diff | one pulse | diff |")
+        print("|---:|---:|---:|---:|---:|---:|")
+        for d, r, m in zip(ax["depth"], ax["fwhm"], model, strict=True):
+            print(f"| {d:g} | {r:.3f} | {m:.3f} | {pct(m, r):+.1f} % | {one:.3f} | "
+                  f"{pct(one, r):+.1f} % |")
+        diff, diff_one = np.abs(pct(model, ax["fwhm"])), np.abs(pct(one, ax["fwhm"]))
+        print(f"\nmean |diff|: model {diff.mean():.1f} %, one pulse {diff_one.mean():.1f} %; "
+              f"worst: model {diff.max():.1f} % at {ax['depth'][diff.argmax()]:g} mm, one "
+              f"pulse {diff_one.max():.1f} %")
     if "backend" in parts:
         ref = point_widths_reference(cached("points", lambda: reference_points(line),
                                             args.refresh))
@@ -295,6 +333,8 @@ def main(argv=None):
         for zs, (rl, _), f, c in zip(POINT_DEPTHS, ref, fine, coarse, strict=True):
             print(f"| {zs:g} | {rl:.3f} | {f:.3f} | {pct(f, rl):+.1f} % | {c:.3f} | "
                   f"{pct(c, rl):+.1f} % |")
+    if not verdicts:
+        return
     print("\n| criterion | target | measured | verdict |\n|---|---|---|---|")
     for name, target, measured, ok in verdicts:
         print(f"| {name} | {target} | {measured} | {'met' if ok else 'MISSED'} |")
