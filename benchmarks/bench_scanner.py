@@ -24,7 +24,10 @@ dynamic receive F# 1.5; points are moved under it (shift invariant). The model i
 * ``axial`` (not in the default parts): the axial FWHM of a point under the line at
   1-25.5 mm in 0.5 mm steps (two SIMUS calls, points 1 mm apart), against the model's
   axial kernel at each depth (the pulse of a focused line, ``imaging/pulse.py``) and
-  against the one undispersed pulse (``imaging.beam.must_axial_fwhm_mm``).
+  against the one undispersed pulse (``imaging.beam.must_axial_fwhm_mm``), and the same
+  element sum with pymust's four-Gaussian lens integral (``pfield``'s ``MGBMcoeff(4)``)
+  in place of the exact Fresnel integral: what of the difference is SIMUS's
+  approximation.
 * ``backend`` (not in the default parts): the SIMUS backend's lateral point widths
   with lines 0.05 mm apart (one column each) and 0.3 mm apart (three columns, the scan
   before issue 30), points 0.16 mm off the centre, against the reference.
@@ -203,6 +206,36 @@ def reference_axial(line):
     return {"depth": np.asarray(depths)[order], "fwhm": np.asarray(widths)[order]}
 
 
+def mgbm_axial_fwhm(depths):
+    """The model's on-axis pulse FWHM (mm) with pymust's four-Gaussian strip (y = 0)."""
+    import warnings
+
+    from imaging import pulse
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from pymust.pfield import MGBMcoeff
+    a, b = MGBMcoeff(4)
+
+    def strip(y, r, lam, height, focus):  # strip_factor's normalisation: / sqrt(j lam r)
+        k = 2.0 * np.pi / lam
+        alpha = 0.5j * (1.0 / focus - 1.0 / r)
+        m = sum(an * np.sqrt(np.pi / (k * alpha + bn / height**2))
+                for an, bn in zip(a, b, strict=True))
+        return m / np.sqrt(1j * lam * r) * np.ones_like(y)
+
+    exact = pulse.strip_factor
+    pulse.strip_factor = strip
+    try:
+        p = MODEL
+        return pulse.axial_tables.__wrapped__(
+            tuple(depths), p.centre_frequency_mhz, p.bandwidth, p.speed_of_sound_m_s,
+            p.pitch_mm, p.element_width_mm, p.elements, FOCUS_MM / p.f_number_transmit,
+            FOCUS_MM, p.f_number_receive, p.element_height_mm, p.elevation_focus_mm)[0]
+    finally:
+        pulse.strip_factor = exact
+
+
 def backend_widths(line_pitch_mm, columns, offset_mm):
     """The SIMUS backend's point widths (points ``offset_mm`` off the centre line), mm."""
     import dataclasses
@@ -311,15 +344,17 @@ def main(argv=None):
                                  MODEL.speed_of_sound_m_s)
         print("\nAxial FWHM of a point under the line (mm): the model's kernel at each depth "
               "and the one undispersed pulse\n")
-        print("| depth mm | SIMUS ref. | model | diff | one pulse | diff |")
-        print("|---:|---:|---:|---:|---:|---:|")
-        for d, r, m in zip(ax["depth"], ax["fwhm"], model, strict=True):
+        mgbm = mgbm_axial_fwhm(ax["depth"])
+        print("| depth mm | SIMUS ref. | model | diff | one pulse | diff | model, pymust's "
+              "strip | diff |")
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for d, r, m, g in zip(ax["depth"], ax["fwhm"], model, mgbm, strict=True):
             print(f"| {d:g} | {r:.3f} | {m:.3f} | {pct(m, r):+.1f} % | {one:.3f} | "
-                  f"{pct(one, r):+.1f} % |")
-        diff, diff_one = np.abs(pct(model, ax["fwhm"])), np.abs(pct(one, ax["fwhm"]))
-        print(f"\nmean |diff|: model {diff.mean():.1f} %, one pulse {diff_one.mean():.1f} %; "
-              f"worst: model {diff.max():.1f} % at {ax['depth'][diff.argmax()]:g} mm, one "
-              f"pulse {diff_one.max():.1f} %")
+                  f"{pct(one, r):+.1f} % | {g:.3f} | {pct(g, r):+.1f} % |")
+        for name, w in (("model", model), ("one pulse", one), ("model, pymust's strip", mgbm)):
+            diff = np.abs(pct(np.broadcast_to(w, ax["fwhm"].shape), ax["fwhm"]))
+            print(f"{name}: mean |diff| {diff.mean():.1f} %, worst {diff.max():.1f} % at "
+                  f"{ax['depth'][diff.argmax()]:g} mm")
     if "backend" in parts:
         ref = point_widths_reference(cached("points", lambda: reference_points(line),
                                             args.refresh))
