@@ -8,6 +8,7 @@ File names are relative to the scene file's folder.
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ import numpy as np
 from phantoms.errors import SceneWarning
 from phantoms.reader import Section
 from phantoms.volume.files import read_dicom_series, read_volume
+from phantoms.volume.shared import read_once_per_node
 from phantoms.volume.voxels import (
     LabelMaterial,
     LabelVolume,
@@ -155,8 +157,12 @@ def volume_object(sec: Section, index: int, material, dimension_mm) -> LabelVolu
     """
     path = _path(sec, "File", sec.raw("File"))
     dataset = sec.string("Dataset", "") or None
-    raw = read_volume(path, sec.field("File"), sec.source, dataset)
-    labels = _label_array(raw, sec)
+    def read_labels():  # the label map as uint8/uint16, once per node under MPI
+        raw = read_volume(path, sec.field("File"), sec.source, dataset)
+        return replace(raw, data=_label_array(raw, sec))
+
+    raw = read_once_per_node(read_labels)
+    labels = raw.data
     affine = _affine(raw, sec)
     voxels = VoxelArray(labels, affine, str(path))
     probe = LabelVolume(voxels, (), dimension_mm=tuple(dimension_mm))
@@ -165,7 +171,8 @@ def volume_object(sec: Section, index: int, material, dimension_mm) -> LabelVolu
     echo_file = sec.raw("Echogenicity", required=False)
     if echo_file is not None:
         epath = _path(sec, "Echogenicity", echo_file)
-        eraw = read_volume(epath, sec.field("Echogenicity"), sec.source)
+        eraw = read_once_per_node(
+            lambda: read_volume(epath, sec.field("Echogenicity"), sec.source))
         if eraw.data.shape != labels.shape:
             raise sec.error("Echogenicity", f"{epath.name} has shape {eraw.data.shape}, the "
                             f"labels {labels.shape}: give the echogenicity on the label grid")
