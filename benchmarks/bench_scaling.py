@@ -1,0 +1,425 @@
+"""Issue 28: the organ-scale scene under MPI: iterations, time and memory per dof, scaling.
+
+Two entry points:
+
+``python benchmarks/bench_scaling.py case SCENE [--resolution R] [--solver S] [--depth D]``
+    One linear solve of ``SCENE`` (run it under ``mpirun -n N``): every rank builds its slab
+    of the mesh, the system is solved at depth ``D`` and rank 0 prints one ``RESULT {json}``
+    line: dofs, ranks, the time of each step (mesh, assembly, preconditioner set-up or
+    factorisation, solve), Krylov iterations, each rank's peak resident memory, the reaction
+    force and the displacement at fixed points (:data:`PROBE_POINTS_MM`).
+
+``python benchmarks/bench_scaling.py tables [--scene SCENE] [--ranks 2] ...``
+    Runs the cases one at a time (``mpirun -n k ... case``, a subprocess each, so each peak
+    memory is its own) and prints the tables of docs/organ-scale.md: iterations vs mesh
+    size, time and memory per dof, direct vs iterative, strong and weak scaling 1 -> 2 ranks,
+    the extrapolation to 64 ranks, and the accuracy (iterative vs direct, convergence of
+    force and displacement under refinement). Results are also written as JSON (``--json``).
+
+The resolutions are ``FEM.Resolution`` factors on the scene's preset (``accurate``:
+``h_min`` 0.0625 mm x R at the footprint's edges).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SCENE = ROOT / "examples" / "organ_scale.json"
+PROBE_POINTS_MM = np.array([
+    [50.0, 55.0, 50.0],   # under the face's centre, 5 mm deep (fat)
+    [50.0, 45.0, 50.0],   # 15 mm deep (glandular)
+    [53.0, 38.0, 46.0],   # the tumour's centre
+    [48.0, 30.0, 62.0],   # the fibroadenoma's centre
+    [50.0, 20.0, 50.0],   # 40 mm deep
+])
+"""World points (mm) where the displacement is compared across meshes and solvers."""
+TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-10)
+"""Relative residuals ``||b - A x|| / ||b||`` whose iteration counts a case records."""
+MPIRUN_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+              "OMPI_MCA_rmaps_base_oversubscribe": "1", "OMPI_MCA_btl_tcp_if_include": "lo"}
+
+
+# -- one case (inside mpirun) ---------------------------------------------------------------
+
+def _scene(path, resolution, solver):
+    import phantoms as ph
+
+    scene = ph.load_scene(path)
+    return replace(scene, fem=replace(scene.fem, resolution=resolution, solver=solver,
+                                      model="linear"))
+
+
+def _monitor(history, comm, start):
+    """A KSP monitor recording the residual; with ``--progress`` rank 0 prints every 10th."""
+    every = int(os.environ.get("SONOFEM_BENCH_PROGRESS", "0"))
+
+    def monitor(_ksp, it, rnorm):
+        history.append(float(rnorm))
+        if every and comm.rank == 0 and it % every == 0:
+            rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+            print(f"progress: iteration {it}, residual {rnorm / history[0]:.2e}, "
+                  f"{time.perf_counter() - start:.0f} s, rank 0 peak {rss:.2f} GiB, "
+                  f"load {os.getloadavg()[0]:.1f}", file=sys.stderr, flush=True)
+    return monitor
+
+
+def run_case(path, resolution, solver, depth_mm, options=None) -> dict | None:
+    """One linear solve on ``MPI.COMM_WORLD``; the result dict on rank 0, None elsewhere.
+
+    ``options``: extra PETSc options (a dict, no prefix) for this solve. An iterative
+    solve records its residual history: the iterations each of :data:`TOLERANCES` takes.
+    """
+    from mpi4py import MPI
+
+    from fem import presets
+    from fem.linear.model import FEM
+    from fem.mesh.probe import Probe
+    from fem.mesh.symmetry import detect_symmetry
+    from fem.mesh.volume import Volume
+
+    comm = MPI.COMM_WORLD
+    scene = _scene(path, resolution, solver)
+    r = presets.resolve(scene.fem)
+    probe = Probe.from_zone(scene.zone, scene.grid, r.footprint_mm)
+    symmetry = detect_symmetry(scene, probe) if r.symmetry else (False, False)
+    comm.Barrier()
+    start = time.perf_counter()
+    volume = Volume(scene.grid, scene.phantom, probe, r.sizes, symmetry=symmetry, comm=comm)
+    comm.Barrier()
+    mesh_s = time.perf_counter() - start
+    rss_mesh = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # GiB
+    model = FEM(volume, element=r.element, contact=r.contact, solver=solver,
+                petsc_options=options)
+    start = time.perf_counter()
+    history, setup_s = [], None
+    if solver != "mumps":  # set up here to watch the residual (the model reuses the KSP)
+        model._ksp = model._make_ksp()
+        model._ksp.setMonitor(_monitor(history, comm, start))
+        model._ksp.setUp()
+        model._clear_options()
+        setup_s = time.perf_counter() - start
+    deformation = model.solve(depth_mm)
+    total_s = time.perf_counter() - start + model.timings.get("assemble_s", 0.0) + mesh_s
+    setup_s = model.timings.get("factor_s") if setup_s is None else setup_s
+    to_tol = {f"{tol:g}": next((i for i, h in enumerate(history) if h <= tol * history[0]),
+                               None) for tol in TOLERANCES} if history else None
+    u = deformation.displacement_at(PROBE_POINTS_MM)
+    peaks = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, root=0)
+    mesh_peaks = comm.gather(rss_mesh, root=0)
+    cells = volume.mesh.topology.index_map(3).size_global
+    if comm.rank != 0:
+        return None
+    t = model.timings
+    return {
+        "scene": str(path), "resolution": resolution, "solver": solver, "ranks": comm.size,
+        "h_min_mm": r.sizes.h_min_mm, "dofs": model.dofs, "cells": cells,
+        "symmetry": list(symmetry), "depth_mm": depth_mm,
+        "mesh_s": mesh_s, "assemble_s": t.get("assemble_s"), "setup_s": setup_s,
+        "solve_s": t.get("solve_s"), "gather_s": t.get("gather_s"), "total_s": total_s,
+        "iterations": getattr(model, "krylov_iterations", None), "iterations_to": to_tol,
+        "options": options or {},
+        "residual": getattr(model, "relative_residual", None),
+        "peak_gib": peaks, "mesh_peak_gib": mesh_peaks,
+        "force_n": float(deformation.reaction_force_n), "u_mm": u.tolist(),
+        "load": os.getloadavg()[0],
+    }
+
+
+# -- the driver (outside mpirun) --------------------------------------------------------------
+
+_DONE = {}
+"""(resolution, solver, ranks, depth) -> result already in the ``--json`` file (not re-run)."""
+
+
+def launch(scene, resolution, solver, ranks, depth_mm=5.0, log=None) -> dict:
+    """Run one case under ``mpirun -n ranks`` (1: plain python) and return its result.
+
+    A case already recorded in the ``--json`` file is taken from it (a run resumes).
+    """
+    key = (float(resolution), solver, int(ranks), float(depth_mm))
+    if key in _DONE:
+        return _DONE[key]
+    python = sys.executable
+    cmd = [python, str(Path(__file__).resolve()), "case", str(scene), "--resolution",
+           str(resolution), "--solver", solver, "--depth", str(depth_mm)]
+    if ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks), *cmd]
+    start = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **MPIRUN_ENV},
+                          check=False)
+    wall = time.perf_counter() - start
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        result = {"resolution": resolution, "solver": solver, "ranks": ranks,
+                  "failed": f"exit {proc.returncode}: {tail}"}
+    else:
+        result = json.loads(lines[-1][len("RESULT "):])
+    result["wall_s"] = wall
+    if log is not None:
+        print(json.dumps(result), file=log, flush=True)
+    return result
+
+
+def estimated_dofs(scene, resolution) -> int:
+    """P2 unknowns of the scene's mesh at ``resolution`` (the node axes alone, no mesh)."""
+    from fem import presets
+    from fem.mesh.probe import Probe
+    from fem.mesh.symmetry import detect_symmetry
+    from fem.mesh.volume import build_axes
+    from fem.solvers.limits import tensor_mesh_dofs
+
+    s = _scene(scene, resolution, "cg-gamg")
+    r = presets.resolve(s.fem)
+    probe = Probe.from_zone(s.zone, s.grid, r.footprint_mm)
+    sym = detect_symmetry(s, probe) if r.symmetry else (False, False)
+    return tensor_mesh_dofs(build_axes(s.grid, s.phantom, probe, r.sizes, sym), r.element)
+
+
+def resolution_for(scene, dofs, lo=1.0, hi=64.0) -> float:
+    """The ``FEM.Resolution`` whose mesh has about ``dofs`` unknowns (bisection, 1 %)."""
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        if estimated_dofs(scene, mid) > dofs:
+            lo = mid
+        else:
+            hi = mid
+        if hi / lo < 1.01:
+            break
+    return round(math.sqrt(lo * hi), 3)
+
+
+def _fmt(x, spec=".1f"):
+    return "-" if x is None else format(x, spec)
+
+
+def _row(cells):
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def _table(header, rows):
+    out = [_row(header), _row(["---"] * len(header))]
+    out += [_row(r) for r in rows]
+    return "\n".join(out)
+
+
+def _ok(results):
+    return [r for r in results if "failed" not in r]
+
+
+def refinement_table(results) -> str:
+    """Iterations, time and memory per dof at each refinement (one solver, one rank count)."""
+    rows = []
+    for r in results:
+        if "failed" in r:
+            rows.append([r["solver"], r["ranks"], r["resolution"], "-", "-", "-", "-", "-", "-",
+                         r["failed"][:60]])
+            continue
+        solve = r["setup_s"] + r["solve_s"]
+        mem = sum(r["peak_gib"])
+        rows.append([r["solver"], r["ranks"], r["resolution"], f"{r['h_min_mm']:.3g}",
+                     f"{r['dofs']:,}", _fmt(r["iterations"], "d"), f"{r['setup_s']:.1f}",
+                     f"{r['solve_s']:.1f}", f"{1e6 * solve / r['dofs']:.1f}",
+                     f"{mem:.2f} ({2**30 * mem / r['dofs'] / 1024:.2f} KiB/dof)"])
+    return _table(["solver", "ranks", "FEM.Resolution", "h_min mm", "dofs", "iterations",
+                   "set-up s", "solve s", "us/dof (set-up + solve)",
+                   "peak GiB all ranks (per dof)"], rows)
+
+
+def strong_table(one, two) -> str:
+    """The same mesh on 1 and 2 ranks."""
+    rows = []
+    for r in (one, two):
+        if "failed" in r:
+            rows.append([r["ranks"], "-", "-", "-", "-", "-", "-", r["failed"][:60]])
+            continue
+        rows.append([r["ranks"], f"{r['dofs']:,}", f"{r['mesh_s']:.1f}",
+                     f"{r['assemble_s']:.1f}", f"{r['setup_s']:.1f}", f"{r['solve_s']:.1f}",
+                     f"{r['total_s']:.1f}", " / ".join(f"{g:.2f}" for g in r["peak_gib"])])
+    table = _table(["ranks", "dofs", "mesh s", "assembly s", "set-up s", "solve s", "total s",
+                    "peak GiB per rank"], rows)
+    if "failed" not in one and "failed" not in two:
+        speedup = one["total_s"] / two["total_s"]
+        table += f"\n\nspeed-up 1 -> 2 ranks: {speedup:.2f} (parallel efficiency {speedup / 2:.0%})"
+    return table
+
+
+def weak_table(one, two) -> str:
+    """About the same dofs per rank on 1 and 2 ranks."""
+    rows = []
+    for r in (one, two):
+        if "failed" in r:
+            rows.append([r["ranks"], r["resolution"], "-", "-", "-", "-", r["failed"][:60]])
+            continue
+        rows.append([r["ranks"], r["resolution"], f"{r['dofs']:,}",
+                     f"{r['dofs'] / r['ranks']:,.0f}", _fmt(r["iterations"], "d"),
+                     f"{r['total_s']:.1f}", f"{max(r['peak_gib']):.2f}"])
+    table = _table(["ranks", "FEM.Resolution", "dofs", "dofs per rank", "iterations", "total s",
+                    "peak GiB (largest rank)"], rows)
+    if "failed" not in one and "failed" not in two:
+        table += f"\n\nweak-scaling efficiency (time 1 rank / time 2 ranks): " \
+                 f"{one['total_s'] / two['total_s']:.0%}"
+    return table
+
+
+def extrapolation(refine, strong, weak, target_dofs, ranks=64) -> str:
+    """Time and memory of ``target_dofs`` on ``ranks`` ranks from the measured laws."""
+    ok = [r for r in _ok(refine) if r["ranks"] == refine[0]["ranks"]]
+    if len(ok) < 2 or any("failed" in r for r in (*strong, *weak)):
+        return "(not enough successful runs to extrapolate)"
+    n = np.array([r["dofs"] for r in ok], float)
+    its = np.array([r["iterations"] or 1 for r in ok], float)
+    mem = np.array([sum(r["peak_gib"]) for r in ok], float)
+    total = np.array([r["total_s"] for r in ok], float)
+    it_exp = np.polyfit(np.log(n), np.log(its), 1)[0]
+    t_exp = np.polyfit(np.log(n), np.log(total), 1)[0]
+    mem_fit = np.polyfit(n, mem, 1)  # GiB = a * dofs + b (b: per-process fixed cost)
+    weak_eff = weak[0]["total_s"] / weak[1]["total_s"]
+    per_rank = target_dofs / ranks
+    base = ok[-1]
+    t_rank = base["total_s"] * (per_rank * base["ranks"] / base["dofs"]) ** 1.0
+    it_factor = (target_dofs / base["dofs"]) ** it_exp
+    # each doubling of the ranks costs what 1 -> 2 cost (weak efficiency per doubling)
+    doublings = math.log2(ranks)
+    t64 = t_rank * it_factor / weak_eff ** doublings
+    gib_rank = mem_fit[0] * per_rank + mem_fit[1] / base["ranks"]
+    lines = [
+        f"measured: iterations ~ dofs^{it_exp:.2f}, time ~ dofs^{t_exp:.2f} "
+        f"({base['ranks']} rank(s)), memory {1024 * mem_fit[0] * 1e6:.0f} MiB per million "
+        f"dofs + {mem_fit[1]:.2f} GiB fixed; weak-scaling efficiency 1 -> 2 ranks "
+        f"{weak_eff:.0%}",
+        f"{target_dofs:,} dofs on {ranks} ranks ({per_rank:,.0f} dofs per rank): "
+        f"about {t64:.0f} s per linear solve (x{it_factor:.2f} iterations, efficiency "
+        f"{weak_eff:.0%} per doubling over {doublings:.0f} doublings: "
+        f"{weak_eff ** doublings:.0%}), {gib_rank:.2f} GiB per rank",
+    ]
+    return "\n".join(lines)
+
+
+def accuracy_table(pairs) -> str:
+    """Iterative vs direct on the same mesh: force and displacement differences."""
+    rows = []
+    for it, direct in pairs:
+        if "failed" in it or "failed" in direct:
+            rows.append([it.get("resolution"), "-", "-", "-", (it.get("failed") or
+                                                                direct.get("failed"))[:60]])
+            continue
+        u_it, u_d = np.array(it["u_mm"]), np.array(direct["u_mm"])
+        du = np.nanmax(np.abs(u_it - u_d)) / np.nanmax(np.abs(u_d))
+        df = abs(it["force_n"] / direct["force_n"] - 1.0)
+        rows.append([it["resolution"], f"{it['dofs']:,}", f"{df:.1e}", f"{du:.1e}",
+                     f"{it['solver']} {it['iterations']} its vs {direct['solver']}"])
+    return _table(["FEM.Resolution", "dofs", "force rel. diff", "u rel. diff (max of points)",
+                   "solvers"], rows)
+
+
+def convergence_table(results) -> str:
+    """Force and displacement at the fixed points as the mesh is refined."""
+    ok = sorted(_ok(results), key=lambda r: r["dofs"])
+    if not ok:
+        return "(no successful runs)"
+    finest = ok[-1]
+    u_f = np.array(finest["u_mm"])
+    rows = []
+    for r in ok:
+        u = np.array(r["u_mm"])
+        rows.append([r["resolution"], f"{r['h_min_mm']:.3g}", f"{r['dofs']:,}",
+                     f"{r['force_n']:.5f}", f"{abs(r['force_n'] / finest['force_n'] - 1):.2%}",
+                     " ".join(f"{v:.4f}" for v in u[:, 1]),
+                     f"{1000 * np.nanmax(np.abs(u - u_f)):.1f}"])
+    return _table(["FEM.Resolution", "h_min mm", "dofs", "force N", "vs finest",
+                   "u_y mm at the 5 points", "max |u - u_finest| um"], rows)
+
+
+def main_tables(args) -> int:
+    if args.json and Path(args.json).exists():
+        for line in Path(args.json).read_text().splitlines():
+            r = json.loads(line)
+            if "failed" not in r:
+                _DONE[(float(r["resolution"]), r["solver"], int(r["ranks"]),
+                       float(r["depth_mm"]))] = r
+    log = open(args.json, "a") if args.json else None  # noqa: SIM115 - closed below
+    scene, solver = Path(args.scene), args.solver
+    print(f"scene {scene}, solver {solver}, depth {args.depth} mm, load {os.getloadavg()[0]:.1f}")
+    refs = [float(x) for x in args.resolutions.split(",")]
+    refine = [launch(scene, x, solver, args.ranks, args.depth, log) for x in refs]
+    print("\n## Iterations, time and memory per dof vs mesh size\n")
+    print(refinement_table(refine))
+    direct = [launch(scene, x, "mumps", args.ranks, args.depth, log) for x in refs[:args.direct]]
+    print("\n## Direct (MUMPS) on the same meshes: time and memory\n")
+    print(refinement_table(direct))
+    print("\n## Accuracy: iterative vs direct, same mesh\n")
+    print(accuracy_table(list(zip(refine, direct, strict=False))))
+    print("\n## Convergence of force and displacement under refinement\n")
+    print(convergence_table(refine))
+    strong_res = float(args.strong)
+    one = launch(scene, strong_res, solver, 1, args.depth, log)
+    two = next((r for r in refine if r["resolution"] == strong_res and args.ranks == 2),
+               None) or launch(scene, strong_res, solver, 2, args.depth, log)
+    print("\n## Strong scaling 1 -> 2 ranks (same mesh)\n")
+    print(strong_table(one, two))
+    target = 2 * one.get("dofs", estimated_dofs(scene, strong_res))
+    near = [r for r in _ok(refine) if abs(r["dofs"] / target - 1.0) < 0.2]
+    weak_res = near[0]["resolution"] if near else resolution_for(scene, target)
+    weak_two = launch(scene, weak_res, solver, 2, args.depth, log)
+    print("\n## Weak scaling 1 -> 2 ranks (about the same dofs per rank)\n")
+    print(weak_table(one, weak_two))
+    print("\n## Extrapolation to 64 ranks\n")
+    print(extrapolation(refine, (one, two), (one, weak_two), args.target_dofs))
+    if log:
+        log.close()
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    case = sub.add_parser("case", help="one solve (run under mpirun)")
+    case.add_argument("scene")
+    case.add_argument("--resolution", type=float, default=1.0)
+    case.add_argument("--solver", default="cg-gamg")
+    case.add_argument("--depth", type=float, default=5.0)
+    case.add_argument("--options", default="{}", help="extra PETSc options, a JSON object")
+    case.add_argument("--progress", type=int, default=0, metavar="N",
+                      help="print the residual and peak memory every N iterations (stderr)")
+    tables = sub.add_parser("tables", help="run the cases one at a time, print the tables")
+    tables.add_argument("--scene", default=str(SCENE))
+    tables.add_argument("--solver", default="cg-gamg")
+    tables.add_argument("--ranks", type=int, default=2)
+    tables.add_argument("--resolutions", default="64,32,16",
+                        help="FEM.Resolution of the refinement ladder, coarse to fine")
+    tables.add_argument("--direct", type=int, default=2,
+                        help="how many of the coarsest meshes MUMPS also solves")
+    tables.add_argument("--strong", default="64",
+                        help="the resolution of the strong-scaling run")
+    tables.add_argument("--depth", type=float, default=5.0)
+    tables.add_argument("--target-dofs", type=int, default=100_000_000)
+    tables.add_argument("--json", help="append every result as one JSON line to this file")
+    args = parser.parse_args(argv)
+    if args.command == "case":
+        if args.progress:
+            os.environ["SONOFEM_BENCH_PROGRESS"] = str(args.progress)
+        result = run_case(args.scene, args.resolution, args.solver, args.depth,
+                          json.loads(args.options))
+        if result is not None:
+            print("RESULT " + json.dumps(result), flush=True)
+        return 0
+    return main_tables(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

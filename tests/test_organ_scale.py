@@ -1,0 +1,48 @@
+"""Issue 28: examples/organ_scale.json validates and plans the iterative route (no mesh).
+
+Expected values: the example's tensor mesh (its node axes, fem.mesh.axes.build_axes):
+67 x 33 x 68 nodes, 3 x 133 x 65 x 135 = 3,501,225 P2 dofs (regenerate: ``sonofem
+validate examples/organ_scale.json``, the ``solver`` line); MUMPS is predicted far beyond
+this machine (145 GB) so ``auto`` takes CG + GAMG for both the linear model and the
+neo-Hookean tangent. The full runs are benchmarks (docs/organ-scale.md).
+"""
+
+import numpy as np
+
+import phantoms as ph
+from fem import presets
+from fem.mesh.probe import Probe
+from fem.mesh.symmetry import detect_symmetry
+from fem.mesh.volume import build_axes
+from fem.plan import make_plan
+from fem.solvers.limits import tensor_mesh_dofs
+from sonofem import cli
+from tests.conftest import EXAMPLES
+
+ORGAN = EXAMPLES / "organ_scale.json"
+
+
+def test_organ_scene_is_the_organ_sized_block_with_a_linear_array_face():
+    scene = ph.load_scene(ORGAN)
+    assert scene.grid.dimension_mm == (100.0, 60.0, 100.0)
+    r = presets.resolve(scene.fem)
+    assert r.footprint_mm == (38.0, 8.0) and scene.fem.preset == "accurate"
+    probe = Probe.from_zone(scene.zone, scene.grid, r.footprint_mm)
+    symmetry = detect_symmetry(scene, probe)
+    assert symmetry == (False, False)  # the lesions are off-centre: the full block is meshed
+    axes = build_axes(scene.grid, scene.phantom, probe, r.sizes, symmetry)
+    assert [len(a) for a in axes] == [67, 33, 68]
+    assert tensor_mesh_dofs(axes, "P2") == 3_501_225 >= 2_000_000
+    assert np.isclose(min(np.diff(axes[0]).min(), np.diff(axes[2]).min()), 0.0619, atol=1e-3)
+
+
+def test_organ_scene_plans_the_iterative_solvers(capsys):
+    scene = ph.load_scene(ORGAN)
+    plan = make_plan(scene)
+    assert plan.solver.value.startswith("cg-gamg")
+    assert "3,501,225 P2 dofs" in plan.solver.reason and "iterative cg-gamg" in plan.solver.reason
+    neo = make_plan(scene, model="neo-hookean")
+    assert "cg-gamg" in neo.solver.reason  # Newton-Krylov: the tangent is not factorised
+    assert cli.main(["validate", str(ORGAN)]) == 0
+    out = capsys.readouterr().out
+    assert "scene is valid" in out and "neo-Hookean model if auto switches: 3,501,225" in out
