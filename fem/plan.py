@@ -44,6 +44,13 @@ MAX_NU = 0.499
 ``nu -> 0.5``; from ``MAX_NU`` on, the mixed P2-P1 (Taylor-Hood) form is used."""
 
 
+NEAR_INCOMPRESSIBLE_SOLVER = "cg-hypre"
+"""``auto``'s iterative solver for P2 when some ``nu >= MAX_NU``: measured on the thesis
+scene's 27,531 dofs (docs/bench-fem.md), nu = 0.4999: BoomerAMG 906 CG iterations, GAMG
+not converged in 1,000 (1e-7 reached); at nu = 0.499 319 against 649 (the same time);
+below, GAMG is faster (``fem.solvers.memory.ITERATIVE``)."""
+
+
 @dataclass(frozen=True)
 class Choice:
     """One decided value and the reason for it.
@@ -257,9 +264,11 @@ def linear_solver(scene: Scene, resolved=None, ranks: int | None = None) -> memo
             "(P1 or P2); TH's saddle point is indefinite: use FEM.Solver \"mumps\" (or "
             '"auto"), or FEM.Element "P2" for nu < 0.5 (docs/bench-fem.md, nu -> 0.5)',
             "FEM.Solver")
+    nu = max(nu for _, _, nu in scene.phantom.materials())
     return memory.choose_solver(linear_dofs(scene, r), r.element, r.solver,
                                 ranks=ranks or mpi_ranks(),
-                                what=f"the linear system of FEM.Preset {scene.fem.preset!r}")
+                                what=f"the linear system of FEM.Preset {scene.fem.preset!r}",
+                                iterative=NEAR_INCOMPRESSIBLE_SOLVER if nu >= MAX_NU else None)
 
 
 def tangent_solver(dofs: int, element: str, requested: str, ranks: int = 1,

@@ -176,3 +176,17 @@ def test_settings_list_the_solvers():
     assert ph.FemSettings().solver is None
     assert set(memory.ITERATIVE) | set(memory.DIRECT) | {"auto"} == set(ph.scene.SOLVERS)
     assert replace(ph.FemSettings(), solver="auto").solver == "auto"
+
+
+def test_auto_takes_boomeramg_for_nearly_incompressible_p2(monkeypatch):
+    # fem.plan.NEAR_INCOMPRESSIBLE_SOLVER: at nu = 0.4999 GAMG did not converge in 1,000
+    # iterations on the thesis scene, BoomerAMG did in 906 (docs/bench-fem.md)
+    data = small(0.1, Model="linear", Element="P2")
+    data["Grid"]["WeightingObject"]["Background"]["nu"] = 0.4995
+    stiff = ph.parse_scene(data)
+    dofs = fem_plan.linear_dofs(stiff)
+    available = 0.5 * (memory.predicted_bytes(dofs) / memory.DIRECT_FRACTION
+                       + memory.predicted_bytes(dofs, "P2", "cg-hypre") / memory.MEMORY_FRACTION)
+    monkeypatch.setattr(memory, "available_bytes", lambda: available)
+    assert fem_plan.make_plan(stiff).solver.value == "cg-hypre"
+    assert fem_plan.make_plan(scene()).solver.value == memory.ITERATIVE[0] == "cg-gamg"

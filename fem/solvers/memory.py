@@ -137,7 +137,7 @@ class Decision:
 
 def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int = 1,
                   available: float | None = None, direct_ok: bool = True,
-                  what: str = "the linear system") -> Decision:
+                  what: str = "the linear system", iterative: str | None = None) -> Decision:
     """``FEM.Solver``'s value for a system of ``dofs``: ``auto`` decided from the memory.
 
     ``auto`` keeps the direct solver while its predicted memory is at most
@@ -161,6 +161,8 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
         :data:`fem.solvers.limits.MAX_DIRECT_DOFS`).
     what : str
         The system, for the messages.
+    iterative : str, optional
+        ``auto``'s iterative solver (default the first of :data:`ITERATIVE`).
 
     Raises
     ------
@@ -173,7 +175,7 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
     budget = per_node * nodes
     gb = 1e-9
     direct = predicted_bytes(dofs, element, DIRECT[0], ranks)
-    iterative = ITERATIVE[0] if requested == AUTO else requested
+    iterative = (iterative or ITERATIVE[0]) if requested == AUTO else requested
     where = (f"{budget * gb:.1f} GB available ({nodes} node{'s' * (nodes > 1)}, "
              f"{ranks} rank{'s' * (ranks > 1)})")
     if requested == AUTO:
