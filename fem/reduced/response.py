@@ -264,8 +264,10 @@ class ReducedResponse:
 
     BLOCK = 4
     """Lattice cells per block (per axis) of :meth:`block_bounds`: 1 mm at the 0.25 mm
-    spacing. Thesis homogeneous scene, 4.5 mm: the frame's field is evaluated at about
-    1.2x the scatterers kept, against 5x with the global bound (docs/bench-realtime.md)."""
+    spacing. Thesis homogeneous scene at 4 mm: the frame's field at 6,139 scatterers for
+    5,107 kept, against 24,415 with the global bound of ``|u|``; 2 or 1 cells per block
+    changed the count by under 15 % (measured with ``|u|`` bounds: 9,907 / 9,090 / 8,464
+    for 4 / 2 / 1) at more work per frame (docs/bench-realtime.md)."""
 
     ARRAYS = ("slides_mm", "depths_mm", "origin_mm", "step_mm", "nonlinear", "linear_unit",
               "force_n", "stiffness_n_per_mm", "switch_depth_mm", "max_abs_mm",
