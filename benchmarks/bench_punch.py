@@ -62,7 +62,7 @@ def fem_stiffness(height_mm, h_min_mm, *, h_max_mm=4.0, growth=1.5, length_mm=4.
                   width_mm=2.0, comm=MPI.COMM_SELF):
     """(stiffness N/mm, dofs, seconds) of the prescribed punch on one block and mesh.
 
-    P2, quarter model, the graded tensor mesh of :func:`fem.mesh.volume.build_axes` with
+    P2, quarter model, the graded tensor mesh of :func:`fem.mesh.axes.build_axes` with
     ``h_min_mm`` at the footprint's edges growing by ``growth`` up to ``h_max_mm``
     (only ``h_min`` is refined: the far field is smooth).
     """

@@ -34,6 +34,25 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "bench-fem.md"
 SCENE = ROOT / "examples" / "thesis_homogeneous.json"
 HEADING = "## Scalable solvers (issue 28)"
+READING = """Reading (the figures above; times are unreliable at load 10-16 on 2 cores, the
+iteration counts and memory are not): the CG iterations stay nearly flat with the mesh,
+GAMG 226-272 and BoomerAMG 101-121 from 27,531 to 431,325 dofs (16x): both AMGs with the
+rigid-body modes scale. They grow with nu: GAMG 78 / 117 / 226 / 649 at nu 0.3 / 0.45 /
+0.49 / 0.499, BoomerAMG 38 / 54 / 110 / 319 and 906 at 0.4999, where GAMG stops at its
+1,000 with 1e-7: `auto` takes BoomerAMG for P2 with nu >= 0.499
+(`fem.plan.NEAR_INCOMPRESSIBLE_SOLVER`), GAMG below (faster per iteration: 0.04-0.76 s against
+0.12-3.6 s, BoomerAMG's growing faster than the dofs here, not investigated), and the
+answer at nu -> 0.5 is Taylor-Hood with MUMPS (3.9 s at 28,851 dofs; TH has no iterative
+route: its saddle point is indefinite; a block preconditioner was not built). Memory:
+2.2 kB/dof (GAMG) and 3.0-3.2 kB/dof (BoomerAMG), flat, against MUMPS's 8.8 / 9.8 /
+13.1 kB/dof at 27k / 49k / 110k, growing as its dofs^1.32 fit (`fem.solvers.memory`):
+MUMPS's factor is the memory limit of one machine, the iterative solvers' memory per
+rank is what `mpirun` divides. Time: MUMPS 3.2 / 19.9 / 76.5 s at 27k / 49k / 110k,
+CG + GAMG 11.4 / 56.9 / 72.7-83.1 s: the time crossover is near 100k dofs on this
+machine, the memory crossover at every size. Newton-Krylov: the same force to 6 digits
+and 16 Newton iterations against CHOLMOD's 15, 2x its time at 13,923 dofs: it is for
+tangents beyond the direct limit (1,000,000 dofs or the memory)."""
+"""What the tables of the documented run say (kept with the tables)."""
 
 WORKER = r"""
 import json, resource, sys, time
@@ -210,7 +229,7 @@ def main():
              "Against nu (`balanced`, Resolution 1):", "", *nus, "",
              "The neo-Hookean frame (`fast`, 1 mm, rounded 5 mm face): the factorised Newton "
              "(FEM.Solver mumps: CHOLMOD here) against Newton-Krylov (GMRES + the AMG, "
-             "rebuilt when stale):", "", *newton, ""]
+             "rebuilt when stale):", "", *newton, "", *READING.splitlines(), ""]
     if not args.no_doc:
         write_section(lines)
 

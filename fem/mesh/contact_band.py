@@ -44,7 +44,7 @@ def contact_axes(grid: Grid, phantom: Phantom, probe: Probe, sizes: MeshSizes, s
     Parameters
     ----------
     grid, phantom, probe, sizes, symmetry
-        As :func:`fem.mesh.volume.build_axes`.
+        As :func:`fem.mesh.axes.build_axes`.
     margin_mm : float
         Width of the contact band beyond the footprint's edges, mm (0: the linear
         model's axes).

@@ -2,7 +2,7 @@
 
 The mesh of a probe turned by ``alpha`` (``fem.mesh.probe.Probe.turn_deg``, within +-45
 degrees of a world axis) is the tensor mesh of the same probe aligned with that
-axis (:func:`fem.mesh.volume.build_axes`: footprint edges are node planes, ``h_min``
+axis (:func:`fem.mesh.axes.build_axes`: footprint edges are node planes, ``h_min``
 there), whose vertices are then turned about the vertical axis through the
 footprint centre by ``alpha w(r)``:
 

@@ -106,7 +106,7 @@ def footprint_axes(grid: Grid, phantom: Phantom, footprints: FootprintSet, sizes
                    symmetry_planes=None):
     """Node coordinates along x, y, z for a probe that may sit on any of ``footprints``.
 
-    The graded axes of :func:`fem.mesh.volume.build_axes` for the union of the footprints,
+    The graded axes of :func:`fem.mesh.axes.build_axes` for the union of the footprints,
     with the nodes inside the union replaced by :func:`band_nodes` through every
     footprint edge, so each footprint's edges are mesh nodes.
 
