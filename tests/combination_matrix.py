@@ -161,10 +161,12 @@ def expected(cell: Cell) -> Outcome:
     - ``sweep --path`` of the linear probe response at ``accurate`` is refused before its mesh
       (``FEM.Preset``): on this block the precompute has 578,421 dofs and 2,737 top dofs
       aligned (1,141,209 and 5,313 turned; fem.realtime.plan.ResponsePlan.estimate), predicted
-      22 GB (fem/realtime/memory.py), above 0.7 x the :data:`MACHINE_BYTES` the tests give
-      (it ran the 24 GB machine out of memory before the refusal), wherever ``--path``
-      takes the linear response (below); the reduced neo-Hookean response has its own
-      training budget (fem/reduced/train.py);
+      26.0 GB and 117 GB (fem/realtime/memory.py; the DICOM source's homogeneous mechanics
+      mesh fewer: 425,565 dofs, 19.7 GB, and 84.5 GB turned), all above 0.7 x the 16 GB of
+      :data:`MACHINE_BYTES` (it ran a 24 GB machine out of memory before the refusal), wherever
+      ``--path`` takes the linear response (below); ``fast`` and ``balanced`` predict at most
+      1.4 GB; the reduced neo-Hookean response has its own training budget
+      (fem/reduced/train.py);
     - ``auto`` is linear where the neo-Hookean model cannot go (contact, turned or tilted)
       and neo-Hookean at :data:`DEPTH_MM` elsewhere (compression 0.207 > 0.07); ``--path``
       keeps the linear probe response under ``linear`` (and ``auto`` where the neo-Hookean
@@ -206,9 +208,12 @@ def expected(cell: Cell) -> Outcome:
     return Outcome(fem_model="neo-hookean" if aligned and not contact else "linear")
 
 
-MACHINE_BYTES = 24e9
-"""The available memory the matrix tests give the memory checks (the machine the issue-25
-failures were met on), so that a cell's outcome does not follow the load."""
+MACHINE_BYTES = 16e9
+"""The available memory the matrix tests give the memory checks (a 16 GB machine, a common CI
+runner), so that a cell's outcome follows neither the machine nor its load: every
+``accurate`` linear probe response of :func:`expected` is predicted above 0.7 x this and every
+``fast`` or ``balanced`` one far below (19.7 GB, the smallest ``accurate`` one, is also above
+0.7 x 24 GB, the machine the issue-25 failures were met on, but only by 17 %)."""
 
 
 def fix_machine_memory(monkeypatch) -> None:

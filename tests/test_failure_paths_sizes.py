@@ -66,7 +66,7 @@ def _refusal(err, scene):
 @pytest.mark.parametrize("pose", ["aligned", "turned"])
 def test_sweep_path_at_accurate_is_refused_before_the_mesh(machine, capsys, pose):
     # 578,421 dofs (half model) aligned, 1,141,209 turned (fem.realtime.plan.ResponsePlan
-    # .estimate on this block): predicted 22 GB and 89 GB, above 0.7 x 24 GB
+    # .estimate on this block): predicted 26 GB and 117 GB, above 0.7 x 24 GB
     scene, out = block_scene(machine, pose=pose), machine / "out"
     status = cli.main(["sweep", str(scene), "-o", str(out), *PATH, "--quiet"])
     err = capsys.readouterr().err
@@ -102,7 +102,7 @@ def test_validate_path_prints_the_prediction_when_it_fits(machine, capsys):
 def test_estimate_is_near_the_measured_peak(tmp_path, preset, pose, measured_gb):
     # peak RSS of the whole `sonofem sweep --path=-0.5:0.5:0.5 --depths 1` measured by
     # benchmarks/bench_precompute_memory.py (docs/benchmarks.md, "Precompute memory"):
-    # the fit's predictions are -11 % to +26 % of the measured peaks
+    # the fit's predictions are -10 % to +36 % of the measured peaks
     import phantoms
     from fem.realtime.memory import precompute_estimate
     from sonofem import realtime

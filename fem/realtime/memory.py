@@ -8,8 +8,8 @@ ran a 24 GB machine out of memory (issue 25): :func:`check_precompute` now refus
 before the mesh, with the predicted and the available memory and what to do.
 
 The model (:func:`precompute_estimate`), fitted by least squares to the peak resident
-memory of the whole command at 18.5k-248k dofs (``benchmarks/bench_precompute_memory.py``,
-docs/benchmarks.md "Precompute memory": predictions -11 % to +26 % of the measured peaks):
+memory of the whole command at 18.5k-248k dofs (9 runs) (``benchmarks/bench_precompute_memory.py``,
+docs/benchmarks.md "Precompute memory": predictions -10 % to +36 % of the measured peaks):
 
     peak = BASE_BYTES + FACTOR_BYTES_AT_100K x (dofs / 1e5)^FACTOR_EXPONENT
            + ARRAY_COPIES x (G + Z)
@@ -24,17 +24,17 @@ from pathlib import Path
 
 from phantoms.errors import SceneError
 
-BASE_BYTES = 0.3e9
-"""Python, dolfinx, PETSc, the scene and the frames' other arrays (fitted: 0.30 GB)."""
+BASE_BYTES = 0.36e9
+"""Python, dolfinx, PETSc, the scene and the frames' other arrays (fitted: 0.36 GB)."""
 
-FACTOR_BYTES_AT_100K = 0.9e9
-FACTOR_EXPONENT = 1.25
+FACTOR_BYTES_AT_100K = 0.68e9
+FACTOR_EXPONENT = 1.27
 """Resident memory of MUMPS's factorisation of the bottom-clamped P2 stiffness,
 ``FACTOR_BYTES_AT_100K x (dofs / 1e5)^FACTOR_EXPONENT``: MUMPS's own figure (INFOG(22)) fits
-``0.76 GB x (dofs / 1e5)^1.25`` from 18.5k to 248k dofs, and the peak 1.19 x that."""
+``0.77 GB x (dofs / 1e5)^1.27`` from 18.5k to 248k dofs; the peak's fit takes 0.88 x that."""
 
-ARRAY_COPIES = 1.8
-"""Peak bytes per byte of ``G`` and ``Z`` (fitted: 1.79): the arrays themselves, and the
+ARRAY_COPIES = 2.6
+"""Peak bytes per byte of ``G`` and ``Z`` (fitted: 2.60): the arrays themselves, and the
 frames' slab of ``Z`` (:meth:`fem.realtime.response.ProbeResponse.unit_patch`) or their point
 table (up to 1.25 x ``Z``, :data:`sonofem.realtime.POINT_TABLE_MAX_RATIO`)."""
 
