@@ -118,7 +118,9 @@ def run_case(path, resolution, solver, depth_mm, options=None) -> dict | None:
     to_tol = {f"{tol:g}": next((i for i, h in enumerate(history) if h <= tol * history[0]),
                                None) for tol in TOLERANCES} if history else None
     u = deformation.displacement_at(PROBE_POINTS_MM)
-    peaks = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, root=0)
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    peaks = comm.gather(usage.ru_maxrss / 2**20, root=0)
+    cpu = comm.gather(usage.ru_utime + usage.ru_stime, root=0)  # s: the load-free measure
     mesh_peaks = comm.gather(rss_mesh, root=0)
     cells = volume.mesh.topology.index_map(3).size_global
     if comm.rank != 0:
@@ -133,7 +135,7 @@ def run_case(path, resolution, solver, depth_mm, options=None) -> dict | None:
         "iterations": getattr(model, "krylov_iterations", None), "iterations_to": to_tol,
         "options": options or {},
         "residual": getattr(model, "relative_residual", None),
-        "peak_gib": peaks, "mesh_peak_gib": mesh_peaks,
+        "peak_gib": peaks, "mesh_peak_gib": mesh_peaks, "cpu_s": cpu,
         "force_n": float(deformation.reaction_force_n), "u_mm": u.tolist(),
         "load": os.getloadavg()[0],
     }
@@ -170,6 +172,8 @@ def launch(scene, resolution, solver, ranks, depth_mm=5.0, log=None) -> dict:
     else:
         result = json.loads(lines[-1][len("RESULT "):])
     result["wall_s"] = wall
+    if "failed" not in result:
+        _DONE[key] = result
     if log is not None:
         print(json.dumps(result), file=log, flush=True)
     return result
