@@ -635,3 +635,16 @@ def test_mumps_out_of_memory_in_a_run_is_one_line_and_leaves_nothing(tmp_path):
     assert len(lines) == 1 and "MUMPS ran out of memory factorising the" in lines[0]
     assert "INFOG(1) = -19" in lines[0] and 'FEM.Model "linear"' in lines[0]
     assert not out.exists() and _left_over(tmp_path) == ["scene.json"]
+
+
+def test_python_dash_m_sonofem_is_the_command():
+    """``python -m sonofem --version`` (as under ``mpirun -n N python -m sonofem``) prints
+    what the console script prints (:func:`sonofem.cli.version_text`) and exits 0."""
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    proc = subprocess.run([sys.executable, "-m", "sonofem", "--version"], cwd=ROOT,
+                          capture_output=True, text=True, check=False, timeout=120)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (0, cli.version_text() + "\n", "")
