@@ -132,7 +132,7 @@ class Image:
 
 
 @dataclass(frozen=True)
-class _Axis:
+class Axis:
     """A uniform sample axis ``start + i * step``, ``i = -pad .. n - 1 + pad``."""
 
     start_mm: float
@@ -147,18 +147,19 @@ class _Axis:
 
     @property
     def n_padded(self) -> int:
+        """Samples including the padding on both sides."""
         return self.n + 2 * self.pad
 
 
-def _axis(start_mm: float, length_mm: float, max_step_mm: float, sigma_mm: float) -> _Axis:
+def _axis(start_mm: float, length_mm: float, max_step_mm: float, sigma_mm: float) -> Axis:
     """Uniform axis covering ``[start, start + length]`` with step <= ``max_step_mm``."""
     n = max(2, math.ceil(length_mm / max_step_mm) + 1)
     step = length_mm / (n - 1)
     pad = math.ceil(KERNEL_HALF_WIDTH_SIGMA * sigma_mm / step) + 1
-    return _Axis(start_mm, step, n, pad)
+    return Axis(start_mm, step, n, pad)
 
 
-def _rf_axes(width_mm: float, depth_mm: float, psf: PSF) -> tuple[_Axis, _Axis]:
+def _rf_axes(width_mm: float, depth_mm: float, psf: PSF) -> tuple[Axis, Axis]:
     """The RF grid: ``(depth_axis, lateral_axis)``.
 
     Depth step ``<= min(lambda / 8, sigma_z / 2)``, lateral step ``<= sigma_x / 2``.
@@ -181,7 +182,13 @@ def _rf_axes(width_mm: float, depth_mm: float, psf: PSF) -> tuple[_Axis, _Axis]:
     return depth, lateral
 
 
-def _check_inputs(positions, amplitudes, width_mm, depth_mm):
+def check_inputs(positions, amplitudes, width_mm, depth_mm):
+    """Check the image size and the scatterers (also SIMUS's, :mod:`imaging.simus`).
+
+    Returns ``(positions (N, 3) float, amplitudes (N,) float)``; a width or depth that is
+    not a finite number > 0 mm, or arrays of the wrong shape, raise a :class:`SceneError`
+    naming the argument.
+    """
     for name, key, value in (("width_mm", "Width", width_mm), ("depth_mm", "Depth", depth_mm)):
         if not (np.isscalar(value) and np.isfinite(value) and value > 0):
             raise SceneError(f"{name} must be a finite number > 0 mm, got {value!r}",
@@ -419,9 +426,9 @@ def simulate_bmode(
     settings = ImagingSettings() if settings is None else settings
     if settings.probe is None:
         psf = psf_from_settings(settings)
-        positions, amplitudes = _check_inputs(probe_positions_mm, amplitudes, width_mm, depth_mm)
+        positions, amplitudes = check_inputs(probe_positions_mm, amplitudes, width_mm, depth_mm)
     else:  # the beam is tabulated to the image depth
-        positions, amplitudes = _check_inputs(probe_positions_mm, amplitudes, width_mm, depth_mm)
+        positions, amplitudes = check_inputs(probe_positions_mm, amplitudes, width_mm, depth_mm)
         psf = psf_from_settings(settings, depth_mm)
     depth_axis, lateral_axis = _rf_axes(width_mm, depth_mm, psf)
     baseband, n_used = _baseband(positions, amplitudes, psf, settings, depth_axis, lateral_axis)
@@ -446,7 +453,7 @@ def image_from_baseband(baseband, depth_axis, lateral_axis, width_mm, depth_mm, 
     ----------
     baseband : (depth_axis.n, lateral_axis.n) ndarray of complex
         I/Q (analytic signal without the carrier) on the RF grid.
-    depth_axis, lateral_axis : _Axis
+    depth_axis, lateral_axis : Axis
         The RF grid (unpadded samples).
     width_mm, depth_mm : float, mm
         The zone.

@@ -55,7 +55,7 @@ import warnings
 import numpy as np
 
 from imaging.beam import zone_index
-from imaging.bmode import Image, _Axis, _check_inputs, image_from_baseband
+from imaging.bmode import Axis, Image, check_inputs, image_from_baseband
 from imaging.psf import psf_from_settings
 from phantoms.errors import SceneError, SceneWarning
 from phantoms.scene import ImagingSettings
@@ -211,10 +211,10 @@ def _beamform(pymust, rf, matrix, param, shape):
     return (matrix @ iq.flatten(order="F")).reshape(shape, order="F")
 
 
-def _depth_axis(depth_mm: float, psf) -> _Axis:
+def _depth_axis(depth_mm: float, psf) -> Axis:
     dz = min(psf.wavelength_mm / 8.0, psf.sigma_axial_mm / 2.0)
     n = max(2, math.ceil(depth_mm / dz) + 1)
-    return _Axis(0.0, depth_mm / (n - 1), n, 0)
+    return Axis(0.0, depth_mm / (n - 1), n, 0)
 
 
 def simulate_simus(probe_positions_mm, amplitudes, *, width_mm: float, depth_mm: float,
@@ -248,7 +248,7 @@ def simulate_simus(probe_positions_mm, amplitudes, *, width_mm: float, depth_mm:
     if settings.probe is None:
         raise SceneError('"simus" needs Imaging.Probe', field="Imaging.Model")
     pymust = _pymust()
-    positions, amplitudes = _check_inputs(probe_positions_mm, amplitudes, width_mm, depth_mm)
+    positions, amplitudes = check_inputs(probe_positions_mm, amplitudes, width_mm, depth_mm)
     psf = psf_from_settings(settings, depth_mm)
     array = settings.elements * settings.pitch_mm
     if width_mm > array + 1e-9:
@@ -363,7 +363,7 @@ def _focused_scan(pymust, positions, amplitudes, settings, psf, width_mm, depth_
                                                                 shape)
             done += 1
             progress.step(done)
-    lateral_axis = _Axis(float(lines[0] + offsets[0]), line_pitch / cols, lines.size * cols, 0)
+    lateral_axis = Axis(float(lines[0] + offsets[0]), line_pitch / cols, lines.size * cols, 0)
     return baseband, lateral_axis, int(positions.shape[0])
 
 
@@ -384,7 +384,7 @@ def _plane_waves(pymust, positions, amplitudes, settings, psf, width_mm, depth_m
     positions, amplitudes = positions[inside], amplitudes[inside]
     step = min(pitch / LINE_COLUMNS, psf.sigma_lateral_mm / 2.0)
     n_x = max(2, math.ceil(width_mm / step) + 1)
-    lateral_axis = _Axis(-width_mm / 2.0, width_mm / (n_x - 1), n_x, 0)
+    lateral_axis = Axis(-width_mm / 2.0, width_mm / (n_x - 1), n_x, 0)
     X, Z = np.meshgrid(lateral_axis.samples_mm, z_rows)
     t_max = (2.0 * math.hypot(depth_mm, width_mm / 2 + n_sub * pitch / 2) / c
              + n_sub * pitch * tan / c + 4.0 / (settings.centre_frequency_mhz * 1e6))

@@ -15,7 +15,7 @@ from phantoms import celldim
 from phantoms.errors import SceneError
 from phantoms.scene import Grid
 from phantoms.zone import AcquisitionZone, separating_axes
-from scatterers.tiles import _check
+from scatterers.tiles import check_sampling
 
 #: Relative tolerance on ``Dimension / CellDim`` being a whole number.
 DIVIDE_TOL = 1e-9
@@ -33,7 +33,7 @@ def cells_per_axis(grid: Grid) -> tuple[int, int, int]:
         divide every ``Dimension`` (refused rather than rounded: the block and the
         cells would disagree), ``SamplesPerCell < 1`` or the sampler is unknown.
     """
-    _check(grid.sampler, grid.samples_per_cell)
+    check_sampling(grid.sampler, grid.samples_per_cell)
     c = float(grid.cell_dim_mm)
     if not np.isfinite(c) or c <= 0:
         raise SceneError(

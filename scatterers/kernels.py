@@ -13,11 +13,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from scatterers.streams import _M1, _M2, GOLDEN
+from scatterers.streams import GOLDEN, MIX1, MIX2
 
 #: u2 of Box-Muller: the low 32 bits times 2 pi 2^-32, as in streams.uniform_pairs.
 U2_SCALE = 2.0 * np.pi * 2.0**-32
-_MUL1, _MUL2, _GOLD = np.uint64(_M1), np.uint64(_M2), np.uint64(GOLDEN)
+_MUL1, _MUL2, _GOLD = np.uint64(MIX1), np.uint64(MIX2), np.uint64(GOLDEN)
 _S27, _S30, _S31, _S32 = np.uint64(27), np.uint64(30), np.uint64(31), np.uint64(32)
 _LOW32 = np.uint64(0xFFFFFFFF)
 _INV32 = 2.0**-32

@@ -21,16 +21,17 @@ import numpy as np
 
 MASK64 = (1 << 64) - 1
 GOLDEN = 0x9E3779B97F4A7C15
-_M1 = 0xBF58476D1CE4E5B9
-_M2 = 0x94D049BB133111EB
+MIX1 = 0xBF58476D1CE4E5B9
+MIX2 = 0x94D049BB133111EB
+"""splitmix64's two multipliers (Steele, Lea & Flood 2014), shared with the numba kernels."""
 N_ROTATIONS = 24
 
 
 def splitmix64_int(z: int) -> int:
     """Scalar splitmix64 finaliser on a Python int (no NumPy overflow warnings)."""
     z &= MASK64
-    z = ((z ^ (z >> 30)) * _M1) & MASK64
-    z = ((z ^ (z >> 27)) * _M2) & MASK64
+    z = ((z ^ (z >> 30)) * MIX1) & MASK64
+    z = ((z ^ (z >> 27)) * MIX2) & MASK64
     return z ^ (z >> 31)
 
 
@@ -48,9 +49,9 @@ def splitmix64(z: np.ndarray) -> np.ndarray:
         Mixed words, same shape.
     """
     z = z ^ (z >> np.uint64(30))
-    z *= np.uint64(_M1)
+    z *= np.uint64(MIX1)
     z ^= z >> np.uint64(27)
-    z *= np.uint64(_M2)
+    z *= np.uint64(MIX2)
     z ^= z >> np.uint64(31)
     return z
 

@@ -30,7 +30,8 @@ from phantoms.scene import SAMPLERS
 from scatterers.streams import MASK64, resolve_seed
 
 
-def _check(sampler: str, samples_per_cell: int) -> None:
+def check_sampling(sampler: str, samples_per_cell: int) -> None:
+    """Refuse an unknown ``Grid.Sampler`` or a ``SamplesPerCell`` not a whole number >= 1."""
     if sampler not in SAMPLERS:
         raise SceneError(
             f"unknown sampler {sampler!r}; use one of {', '.join(SAMPLERS)}", field="Grid.Sampler"
@@ -189,7 +190,7 @@ def tile(sampler: str, samples_per_cell: int, seed: int) -> np.ndarray:
     (S, 3) ndarray of float, read-only
         Points in the unit cube ``[0, 1)^3`` (cell-relative coordinates).
     """
-    _check(sampler, samples_per_cell)
+    check_sampling(sampler, samples_per_cell)
     return _tile(sampler, int(samples_per_cell), int(resolve_seed(seed)))
 
 
@@ -238,5 +239,5 @@ def rotated_tiles(sampler: str, samples_per_cell: int, seed: int, use_rot: bool)
 
     ``regular`` is never rotated (R = 1), as in SCUS. Cached, read-only.
     """
-    _check(sampler, samples_per_cell)
+    check_sampling(sampler, samples_per_cell)
     return _rotated(sampler, int(samples_per_cell), int(resolve_seed(seed)), bool(use_rot))

@@ -1,4 +1,4 @@
-"""``python -m sonofem ...``: the ``sonofem`` command (``mpirun -n N python -m sonofem run ...``)."""
+"""``python -m sonofem ...``: the ``sonofem`` command (``mpirun -n N python -m sonofem ...``)."""
 
 import sys
 

@@ -317,7 +317,7 @@ def test_write_xdmf(tmp_path):
 
 def test_presets_resolve():
     r = presets.resolve(ph.FemSettings())
-    assert (r.element, r.solver) == ("P2", "auto")  # balanced default: P2, solver decided by the plan
+    assert (r.element, r.solver) == ("P2", "auto")  # balanced: P2, solver by the plan
     fine = presets.resolve(ph.FemSettings(preset="accurate", resolution=0.5, element="TH"))
     assert fine.element == "TH"
     assert fine.sizes.h_min_mm == pytest.approx(0.5 * presets.accurate.sizes.h_min_mm)

@@ -234,14 +234,8 @@ def private_imports(root):
     return sorted(out)
 
 
-PRIVATE_IMPORTS_LEFT = {
-    # issue 24's remainder (each to be made public or moved); none may be added
-    "imaging/simus.py: imaging.bmode._Axis",
-    "imaging/simus.py: imaging.bmode._check_inputs",
-    "scatterers/cells.py: scatterers.tiles._check",
-    "scatterers/kernels.py: scatterers.streams._M1",
-    "scatterers/kernels.py: scatterers.streams._M2",
-}
+PRIVATE_IMPORTS_LEFT: set[str] = set()
+"""Issue 24's remainder of private imports: none left (2026-12-22); none may be added."""
 
 
 def test_no_private_name_imported_from_another_module():
