@@ -8,6 +8,7 @@ neo-Hookean tangent. The full runs are benchmarks (docs/organ-scale.md).
 """
 
 import numpy as np
+import pytest
 
 import phantoms as ph
 from fem import presets
@@ -15,6 +16,7 @@ from fem.mesh.probe import Probe
 from fem.mesh.symmetry import detect_symmetry
 from fem.mesh.volume import build_axes
 from fem.plan import make_plan
+from fem.solvers import memory
 from fem.solvers.limits import tensor_mesh_dofs
 from sonofem import cli
 from tests.conftest import EXAMPLES
@@ -36,7 +38,13 @@ def test_organ_scene_is_the_organ_sized_block_with_a_linear_array_face():
     assert np.isclose(min(np.diff(axes[0]).min(), np.diff(axes[2]).min()), 0.0619, atol=1e-3)
 
 
-def test_organ_scene_plans_the_iterative_solvers(capsys):
+GB = 1e9
+
+
+def test_organ_scene_plans_the_iterative_solvers(capsys, monkeypatch):
+    # this machine's 24.7 GB available (when the organ frame was measured: 19.5 GB peak with
+    # GAMG, predicted 3,501,225 x 5.8 kB + 2 x 0.15 GB = 20.6 GB <= 0.85 x 24.7 GB)
+    monkeypatch.setattr(memory, "available_bytes", lambda: 24.7 * GB)
     scene = ph.load_scene(ORGAN)
     plan = make_plan(scene)
     assert plan.solver.value.startswith("cg-gamg")
@@ -46,3 +54,18 @@ def test_organ_scene_plans_the_iterative_solvers(capsys):
     assert cli.main(["validate", str(ORGAN)]) == 0
     out = capsys.readouterr().out
     assert "scene is valid" in out and "neo-Hookean model if auto switches: 3,501,225" in out
+
+
+def test_organ_scene_takes_boomeramg_where_only_its_memory_fits(monkeypatch):
+    # a 16 GB node: GAMG's 20.6 GB > 0.85 x 16 GB, BoomerAMG's 3,501,225 x 3.6 kB + 0.15 GB
+    # = 12.8 GB fits (fem.solvers.memory.ITERATIVE_BYTES_PER_DOF, docs/organ-scale.md)
+    monkeypatch.setattr(memory, "available_bytes", lambda: 16 * GB)
+    plan = make_plan(ph.load_scene(ORGAN))
+    assert plan.solver.value.startswith("cg-hypre")
+    assert "cg-gamg predicted 20.5 GB > 0.85 x 16.0 GB available" in plan.solver.reason
+    assert "iterative cg-hypre (predicted 12.8 GB)" in plan.solver.reason
+    # an 8 GB node: neither fits; refused before the mesh with the nodes it would need
+    monkeypatch.setattr(memory, "available_bytes", lambda: 8 * GB)
+    with pytest.raises(ph.SceneError, match="FEM.Solver") as err:
+        make_plan(ph.load_scene(ORGAN))
+    assert "needs about 4 nodes like this one" in str(err.value)

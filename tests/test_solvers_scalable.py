@@ -81,9 +81,10 @@ def test_auto_switches_to_cg_beyond_the_direct_fraction(monkeypatch, capsys):
     direct = memory.predicted_bytes(dofs, "P2", "mumps")
     auto_iterative = memory.ITERATIVE[0]
     iterative_need = memory.predicted_bytes(dofs, "P2", auto_iterative)
-    # available memory between the iterative need / 0.7 and the direct need / 0.4
-    available = 0.5 * (direct / memory.DIRECT_FRACTION + iterative_need / memory.MEMORY_FRACTION)
-    assert iterative_need / memory.MEMORY_FRACTION < available < direct / memory.DIRECT_FRACTION
+    # available memory between the iterative need / 0.85 and the direct need / 0.4
+    available = 0.5 * (direct / memory.DIRECT_FRACTION
+                       + iterative_need / memory.ITERATIVE_FRACTION)
+    assert iterative_need / memory.ITERATIVE_FRACTION < available < direct / memory.DIRECT_FRACTION
     monkeypatch.setattr(memory, "available_bytes", lambda: available)
     p = fem_plan.make_plan(scene())
     assert p.solver.value == auto_iterative
@@ -104,10 +105,10 @@ def test_a_scene_too_large_even_iteratively_is_refused_with_the_figures(monkeypa
     with pytest.raises(ph.SceneError, match="FEM.Solver") as err:
         fem_plan.make_plan(scene())
     text = str(err.value)
-    # 0.7 x (need / 3) available: ceil(need / (0.7 need / 3)) = 5 nodes like this one
+    # 0.85 x (need / 3) available: ceil(need / (0.85 need / 3)) = 4 nodes like this one
     assert f"{dofs:,} P2 dofs need about {need / GB:.1f} GB with solver {memory.ITERATIVE[0]}" \
         in text
-    assert "needs about 5 nodes like this one (5 ranks: mpirun -n 5 with a hostfile)" in text
+    assert "needs about 4 nodes like this one (4 ranks: mpirun -n 4 with a hostfile)" in text
     assert "\n" not in text
 
 
@@ -186,7 +187,7 @@ def test_auto_takes_boomeramg_for_nearly_incompressible_p2(monkeypatch):
     stiff = ph.parse_scene(data)
     dofs = fem_plan.linear_dofs(stiff)
     available = 0.5 * (memory.predicted_bytes(dofs) / memory.DIRECT_FRACTION
-                       + memory.predicted_bytes(dofs, "P2", "cg-hypre") / memory.MEMORY_FRACTION)
+                       + memory.predicted_bytes(dofs, "P2", "cg-hypre") / memory.ITERATIVE_FRACTION)
     monkeypatch.setattr(memory, "available_bytes", lambda: available)
     assert fem_plan.make_plan(stiff).solver.value == "cg-hypre"
     assert fem_plan.make_plan(scene()).solver.value == memory.ITERATIVE[0] == "cg-gamg"

@@ -18,8 +18,12 @@ KSP_RTOL = 1e-10
 solution then agrees with the direct one to about ``cond * rtol`` relative: at 1e-8 a
 0.1 mm push differed from MUMPS's by 2e-7 mm (2e-6 relative) on a coarse nu = 0.45 block,
 at 1e-10 by < 1e-8 mm (tests/test_fem_input.py, tests/test_solvers_scalable.py)."""
-KSP_MAX_IT = 1000
-"""CG iteration limit: beyond it the solve fails, naming the residual reached."""
+KSP_MAX_IT = 3000
+"""CG iteration limit: beyond it the solve fails, naming the residual reached. The organ
+scene (examples/organ_scale.json, nu 0.49, moduli 5-200 kPa, a graded tensor mesh) took
+450-683 iterations with GAMG at 114k-3.5M dofs but more than 1000 at 364k and 915k dofs
+(1000 reached 3.1e-10 at 364k: slow, not stalled; docs/organ-scale.md), so 1000 stopped
+solves that were converging."""
 
 AMG = {
     "cg-hypre": {

@@ -9,8 +9,8 @@ keeps its own copy of the MUMPS fit, sonofem/bench_configs.py):
   per rank. The factor's fill grows faster than the dofs: 1.9 GB at 134k dofs, about
   90 GB at 2.5M.
 - iterative (``cg-gamg``, ``cg-hypre``): :data:`ITERATIVE_BYTES_PER_DOF` (mesh, dof maps,
-  the assembled matrix and the multigrid hierarchy; linear in the dofs: measured flat
-  from 27k to 431k dofs) plus :data:`RANK_BYTES` per rank.
+  the assembled matrix and the multigrid hierarchy; linear in the dofs, the largest
+  per-dof figure measured, on the organ scene) plus :data:`RANK_BYTES` per rank.
 
 Both count every rank: under ``mpirun`` the total is spread over the ranks (and nodes).
 No dolfinx here (the plan imports it).
@@ -40,11 +40,14 @@ RSS minus the imports in docs/bench-tradeoff.md (13.9k dofs 96 MB, 27.5k 242 MB,
 1417 MB, 134k 1968 MB)."""
 TH_FACTOR = 1.2
 """A Taylor-Hood system's factor against a P2 one of the same dofs."""
-ITERATIVE_BYTES_PER_DOF = {"cg-gamg": 2_400.0, "cg-hypre": 3_300.0}
+ITERATIVE_BYTES_PER_DOF = {"cg-gamg": 5_800.0, "cg-hypre": 3_600.0}
 """Peak resident memory per unknown of a P2 solve by CG + AMG (mesh, function spaces,
-matrix, multigrid hierarchy, solution gather), bytes: measured (peak - start RSS) / dofs
-2.26 / 2.18 / 2.24 kB with GAMG and 3.02 / 3.01 kB with BoomerAMG at 27,531 / 110,577 /
-431,325 dofs (benchmarks/bench_solvers.py, docs/bench-fem.md), rounded up 7-10 %."""
+matrix, multigrid hierarchy, solution gather), bytes: (peak RSS of all ranks - their RSS
+after the imports) / dofs, the largest measured, rounded up 5-10 %. GAMG: 2.2-2.3 kB on the
+thesis scene (27k-431k dofs, one rank, benchmarks/bench_solvers.py, docs/bench-fem.md) but
+5.0-5.5 kB on the organ scene (examples/organ_scale.json under mpirun -n 2: 5.1 / 5.3 /
+5.6 / 5.5 kB at 225k / 364k / 915k / 3.5M dofs; 19.5 GB at 3.5M, docs/organ-scale.md);
+BoomerAMG 3.0-3.2 kB (thesis) and 3.3 kB (organ, 364k)."""
 RANK_BYTES = 150e6
 """Per MPI rank: Python, dolfinx, PETSc, the scene and the compiled forms (92 MB measured
 before the mesh, benchmarks/bench_solvers.py; 150 MB of imports in sonofem bench's fit)."""
@@ -54,8 +57,13 @@ DIRECT_FRACTION = 0.4
 the available memory (the MUMPS fit is within 10 % at the sizes measured, its workspace
 may double on a retry (ICNTL(14)), and other processes share the machine)."""
 MEMORY_FRACTION = 0.7
-"""Most of the available memory any solver may be predicted to use; beyond it the scene
-is refused before the mesh."""
+"""Most of the available memory the direct solver may be predicted to use; beyond it the
+scene is refused before the mesh (its fit is an estimate, and MUMPS may double its
+workspace on a retry)."""
+ITERATIVE_FRACTION = 0.85
+"""The same for the iterative solvers: their memory is the largest measured per dof (no
+fill-in, no retry), so more of the machine may be used. The organ scene's 3.5M-dof solve
+(predicted 20.6 GB, 19.5 GB measured) fits the 24.7 GB this machine has available."""
 
 
 def predicted_bytes(dofs: int, element: str = "P2", solver: str = "mumps",
@@ -142,8 +150,10 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
 
     ``auto`` keeps the direct solver while its predicted memory is at most
     :data:`DIRECT_FRACTION` of the available memory (and ``direct_ok``), else takes the
-    first of :data:`ITERATIVE`. Any solver predicted above :data:`MEMORY_FRACTION` of it
-    is refused, naming the figures and how many ranks (nodes) it would need.
+    first of :data:`ITERATIVE` (GAMG), or BoomerAMG where only its smaller memory fits.
+    A solver predicted above :data:`MEMORY_FRACTION` of it (:data:`ITERATIVE_FRACTION` for
+    the iterative ones) is refused, naming the figures and how many ranks (nodes) it
+    would need.
 
     Parameters
     ----------
@@ -175,7 +185,6 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
     budget = per_node * nodes
     gb = 1e-9
     direct = predicted_bytes(dofs, element, DIRECT[0], ranks)
-    iterative = (iterative or ITERATIVE[0]) if requested == AUTO else requested
     where = (f"{budget * gb:.1f} GB available ({nodes} node{'s' * (nodes > 1)}, "
              f"{ranks} rank{'s' * (ranks > 1)})")
     if requested == AUTO:
@@ -189,15 +198,24 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
                 f"solver (the only one for TH), more than {DIRECT_FRACTION:g} x {where}; use "
                 'FEM.Element "P2" (nu < 0.5) with an iterative solver, a coarser FEM.Preset '
                 "or a larger FEM.Resolution, or more nodes", "FEM.Solver")
-    need = predicted_bytes(dofs, element, iterative if requested == AUTO else requested, ranks)
-    if need > MEMORY_FRACTION * budget:
+    name = (iterative or ITERATIVE[0]) if requested == AUTO else requested
+    need = predicted_bytes(dofs, element, name, ranks)
+    fraction = ITERATIVE_FRACTION if name in ITERATIVE else MEMORY_FRACTION
+    if requested == AUTO and iterative is None and need > fraction * budget:
+        # GAMG (faster on the organ scene) does not fit: BoomerAMG needs less memory
+        lean = predicted_bytes(dofs, element, ITERATIVE[1], ranks)
+        if lean <= fraction * budget:
+            return Decision(ITERATIVE[1], f"auto: {dofs:,} {element} dofs, {name} predicted "
+                            f"{need * gb:.1f} GB > {fraction:g} x {where}: iterative "
+                            f"{ITERATIVE[1]} (predicted {lean * gb:.1f} GB)", lean * gb,
+                            budget * gb)
+    if need > fraction * budget:
         per_rank = need / ranks
-        nodes_needed = max(math.ceil(need / (MEMORY_FRACTION * per_node)), nodes + 1)
+        nodes_needed = max(math.ceil(need / (fraction * per_node)), nodes + 1)
         ranks_needed = nodes_needed * ranks_per_node(ranks)
-        name = iterative if requested == AUTO else requested
         raise SceneError(
             f"{what}: {dofs:,} {element} dofs need about {need * gb:.1f} GB with solver {name} "
-            f"({per_rank * gb:.1f} GB per rank), more than {MEMORY_FRACTION:g} x {where}; it "
+            f"({per_rank * gb:.1f} GB per rank), more than {fraction:g} x {where}; it "
             f"needs about {nodes_needed} nodes like this one ({ranks_needed} ranks: mpirun -n "
             f"{ranks_needed} with a hostfile), or a coarser FEM.Preset or larger "
             "FEM.Resolution", "FEM.Solver")
@@ -206,5 +224,5 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
                         f"predicted {need * gb:.1f} GB of {where}", need * gb, budget * gb)
     why = (f"direct (mumps) predicted {direct * gb:.1f} GB > {DIRECT_FRACTION:g} x {where}"
            if direct_ok else "too large for a direct factorisation")
-    return Decision(iterative, f"auto: {dofs:,} {element} dofs, {why}: iterative {iterative} "
+    return Decision(name, f"auto: {dofs:,} {element} dofs, {why}: iterative {name} "
                     f"(predicted {need * gb:.1f} GB)", need * gb, budget * gb)
