@@ -45,7 +45,7 @@ def frame_at(scene: Scene, response, centre_xz_mm, depth_mm: float) -> Frame:
     phantoms.SceneError
         A pose outside the trained range (never extrapolated).
     """
-    from sonofem.realtime import image_frame, zone_at
+    from sonofem.realtime_frame import image_frame, zone_at
 
     timings = {}
     start = time.perf_counter()

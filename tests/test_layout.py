@@ -205,10 +205,8 @@ def import_cycles(graph):
     return out
 
 
-IMPORT_CYCLES_LEFT = [
-    ["sonofem.realtime", "sonofem.realtime_reduced"],  # issue 26's reduced response
-]
-"""Issue 24's remainder: the cycles of 2026-12-22 (each to be broken); none may be added."""
+IMPORT_CYCLES_LEFT: list[list[str]] = []
+"""Issue 24's remainder of import cycles: none left (2026-12-22); none may be added."""
 
 
 def test_no_import_cycle():
