@@ -243,8 +243,8 @@ def test_no_private_name_imported_from_another_module():
 
 
 MAX_LINES = 600
-LONG_MODULES_LEFT = {"fem/realtime/response.py"}
-"""Library modules over :data:`MAX_LINES` today (issue 24's remainder); none may be added."""
+LONG_MODULES_LEFT: set[str] = set()
+"""Library modules over :data:`MAX_LINES`: none left (2026-12-22, issue 24); none may be added."""
 
 
 def test_no_library_module_over_600_lines():
