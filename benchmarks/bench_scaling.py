@@ -281,37 +281,44 @@ def weak_table(one, two) -> str:
 
 
 def extrapolation(refine, strong, weak, target_dofs, ranks=64) -> str:
-    """Time and memory of ``target_dofs`` on ``ranks`` ranks from the measured laws."""
+    """Time and memory of ``target_dofs`` on ``ranks`` ranks from the measured laws.
+
+    Assumptions (stated in the output): the time per iteration is proportional to the dofs
+    per rank (measured at the finest successful mesh of the ladder), each doubling of the
+    ranks costs the parallel efficiency measured 1 -> 2 ranks on one mesh (strong
+    scaling: communication, not the iteration count), and the iterations grow as the
+    ladder's fitted power of the dofs. The weak-scaling run mixes a finer mesh's extra
+    iterations into its efficiency, so it is printed, not used.
+    """
     ok = [r for r in _ok(refine) if r["ranks"] == refine[0]["ranks"]]
     if len(ok) < 2 or any("failed" in r for r in (*strong, *weak)):
         return "(not enough successful runs to extrapolate)"
     n = np.array([r["dofs"] for r in ok], float)
     its = np.array([r["iterations"] or 1 for r in ok], float)
     mem = np.array([sum(r["peak_gib"]) for r in ok], float)
-    total = np.array([r["total_s"] for r in ok], float)
     it_exp = np.polyfit(np.log(n), np.log(its), 1)[0]
-    t_exp = np.polyfit(np.log(n), np.log(total), 1)[0]
     mem_fit = np.polyfit(n, mem, 1)  # GiB = a * dofs + b (b: per-process fixed cost)
+    strong_eff = strong[0]["total_s"] / (2.0 * strong[1]["total_s"])
     weak_eff = weak[0]["total_s"] / weak[1]["total_s"]
+    base = max(ok, key=lambda r: r["dofs"])
     per_rank = target_dofs / ranks
-    base = ok[-1]
-    t_rank = base["total_s"] * (per_rank * base["ranks"] / base["dofs"]) ** 1.0
-    it_factor = (target_dofs / base["dofs"]) ** it_exp
-    # each doubling of the ranks costs what 1 -> 2 cost (weak efficiency per doubling)
-    doublings = math.log2(ranks)
-    t64 = t_rank * it_factor / weak_eff ** doublings
+    per_it = base["total_s"] / max(base["iterations"] or 1, 1)  # s per iteration
+    its_target = (base["iterations"] or 1) * (target_dofs / base["dofs"]) ** it_exp
+    doublings = math.log2(ranks / base["ranks"])
+    t_target = per_it * (per_rank * base["ranks"] / base["dofs"]) * its_target \
+        / strong_eff ** doublings
     gib_rank = mem_fit[0] * per_rank + mem_fit[1] / base["ranks"]
-    lines = [
-        f"measured: iterations ~ dofs^{it_exp:.2f}, time ~ dofs^{t_exp:.2f} "
-        f"({base['ranks']} rank(s)), memory {1024 * mem_fit[0] * 1e6:.0f} MiB per million "
-        f"dofs + {mem_fit[1]:.2f} GiB fixed; weak-scaling efficiency 1 -> 2 ranks "
-        f"{weak_eff:.0%}",
-        f"{target_dofs:,} dofs on {ranks} ranks ({per_rank:,.0f} dofs per rank): "
-        f"about {t64:.0f} s per linear solve (x{it_factor:.2f} iterations, efficiency "
-        f"{weak_eff:.0%} per doubling over {doublings:.0f} doublings: "
-        f"{weak_eff ** doublings:.0%}), {gib_rank:.2f} GiB per rank",
-    ]
-    return "\n".join(lines)
+    return "\n".join([
+        f"measured: iterations ~ dofs^{it_exp:.2f} over {len(ok)} meshes, "
+        f"{per_it:.3f} s per iteration at {base['dofs']:,} dofs on {base['ranks']} ranks, "
+        f"memory {1024 * mem_fit[0] * 1e6:.0f} MiB per million dofs + {mem_fit[1]:.2f} GiB "
+        f"fixed; parallel efficiency 1 -> 2 ranks {strong_eff:.0%} (strong), weak-scaling "
+        f"time ratio {weak_eff:.0%} (a finer mesh: more iterations)",
+        f"{target_dofs:,} dofs on {ranks} ranks ({per_rank:,.0f} dofs per rank): about "
+        f"{its_target:,.0f} iterations, {t_target:,.0f} s per linear solve (efficiency "
+        f"{strong_eff:.0%} per doubling over {doublings:.0f} doublings: "
+        f"{strong_eff ** doublings:.0%}), {gib_rank:.2f} GiB per rank",
+    ])
 
 
 def accuracy_table(pairs) -> str:

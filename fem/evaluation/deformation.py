@@ -299,7 +299,7 @@ class DeformationResult(Protocol):
 
     Implemented by :class:`Deformation` (linear), :class:`ContactDeformation`,
     :class:`fem.hyperelastic.model.NonlinearDeformation`, and the real-time results
-    :class:`fem.realtime.response.PatchDeformation` (condensed linear response) and
+    :class:`fem.realtime.patch.PatchDeformation` (condensed linear response) and
     :class:`fem.reduced.response.ReducedDeformation` (reduced neo-Hookean response; their
     ``min_jacobian`` is NaN, not computed); the frame writers (:mod:`sonofem.frame_io`) read
     nothing else. ``gradient_at`` is :func:`fem.evaluation.gradient.central_gradient` of

@@ -199,7 +199,7 @@ class PointValues:
 class BoxField:
     """A patch's field superposed on demand, only on the boxes of the queried points.
 
-    Quacks like the :class:`TensorField` that :class:`fem.realtime.response.PatchDeformation`
+    Quacks like the :class:`TensorField` that :class:`fem.realtime.patch.PatchDeformation`
     evaluates (``evaluate``, ``axes_mm``, ``block_mm``, ``values``).
     """
 
