@@ -50,7 +50,23 @@ while True:
             stage = ""
 """
 
-_state = {"process": None, "wake": None, "depth": 0}
+_state = {"process": None, "wake": None, "depth": 0, "requested": False, "handler": None}
+
+
+def _on_sigint(signum, frame):
+    """Python's default SIGINT behaviour (``KeyboardInterrupt``), remembered first.
+
+    A ``KeyboardInterrupt`` raised inside a PETSc callback (a Newton or GMRES monitor) comes
+    out of ``solve`` as a ``PETSc.Error`` under petsc4py 3.22 (Debian 13), no longer as the
+    interrupt (petsc4py 3.18); :func:`requested` lets the solvers and the command line tell.
+    """
+    _state["requested"] = True
+    raise KeyboardInterrupt
+
+
+def requested() -> bool:
+    """True once SIGINT arrived while the watchdog runs (between :func:`start` and :func:`stop`)."""
+    return bool(_state["requested"])
 
 
 def start() -> bool:
@@ -69,9 +85,13 @@ def start() -> bool:
             pass_fds=(read_end,), close_fds=True)
         os.close(read_end)
         signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+        handler = signal.getsignal(signal.SIGINT)
+        if handler is signal.default_int_handler:  # not a caller's own handler
+            signal.signal(signal.SIGINT, _on_sigint)
     except (OSError, ValueError):  # no fork here, or not the main thread
         return False
-    _state.update(process=process, wake=write_end)
+    _state.update(process=process, wake=write_end, requested=False,
+                  handler=handler if handler is signal.default_int_handler else None)
     return True
 
 
@@ -86,6 +106,8 @@ def stop(wait: bool = True) -> None:
         return
     with contextlib.suppress(ValueError):
         signal.set_wakeup_fd(-1)
+        if _state["handler"] is not None and signal.getsignal(signal.SIGINT) is _on_sigint:
+            signal.signal(signal.SIGINT, _state["handler"])
     with contextlib.suppress(OSError):
         os.close(_state["wake"])
     with contextlib.suppress(OSError):
@@ -95,7 +117,7 @@ def stop(wait: bool = True) -> None:
             process.kill()
     with contextlib.suppress(subprocess.TimeoutExpired):
         process.wait(timeout=1.0)
-    _state.update(process=None, wake=None, depth=0)
+    _state.update(process=None, wake=None, depth=0, requested=False, handler=None)
 
 
 def _say(text: str) -> None:

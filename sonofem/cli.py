@@ -478,7 +478,14 @@ def main(argv=None) -> int:
                 from phantoms import interrupt
 
                 interrupt.start()
-            status = args.func(args)
+            try:
+                status = args.func(args)
+            except Exception:
+                from phantoms import interrupt
+
+                if interrupt.requested():  # a Ctrl-C that PETSc turned into its own error
+                    raise KeyboardInterrupt from None
+                raise
         except (SceneError, ValueError) as exc:
             if _is_rank_zero():  # under mpirun every rank meets the same input error
                 print(f"sonofem: error: {_with_scene_file(exc, args)}", file=sys.stderr)

@@ -521,6 +521,8 @@ class NewtonSolver:
             self._factor_timer.end()
         except PETSc.Error as exc:
             self._factor_timer.end()
+            if interrupt.requested():  # Ctrl-C in a callback (petsc4py 3.22: a PETSc.Error)
+                raise KeyboardInterrupt from None
             # CHOLMOD raises on a tangent that is not positive definite (PETSc error 81)
             self._factor_failed = self.factor_solver == "cholmod"
             raise NewtonFailure(f"PETSc error {exc}") from None
