@@ -648,3 +648,27 @@ def test_python_dash_m_sonofem_is_the_command():
     proc = subprocess.run([sys.executable, "-m", "sonofem", "--version"], cwd=ROOT,
                           capture_output=True, text=True, check=False, timeout=120)
     assert (proc.returncode, proc.stdout, proc.stderr) == (0, cli.version_text() + "\n", "")
+
+
+def test_sonofem_scatterers_runs_one_blas_thread():
+    """``sonofem scatterers`` sets ``OPENBLAS_NUM_THREADS=1`` before NumPy loads (its idle
+    threads cost 0.12 s of CPU a process, sonofem/__init__.py); other commands do not, and
+    a user's own value is kept."""
+    import os
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    code = ("import sys; sys.argv = {argv!r}; import sonofem, os; "
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'), 'numpy' in sys.modules)")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+
+    def child(argv, **extra):
+        return subprocess.run([sys.executable, "-c", code.format(argv=argv)], cwd=ROOT,
+                              env={**env, **extra}, capture_output=True, text=True,
+                              check=True).stdout.split()
+
+    assert child(["/x/.venv/bin/sonofem", "scatterers", "s.json"]) == ["1", "False"]
+    assert child(["/x/.venv/bin/sonofem", "run", "s.json"]) == ["None", "False"]
+    assert child(["sonofem", "scatterers"], OPENBLAS_NUM_THREADS="2") == ["2", "False"]
