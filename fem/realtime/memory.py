@@ -19,9 +19,7 @@ No mesh is built; the module imports the dolfinx-side planner (:mod:`fem.realtim
 
 from __future__ import annotations
 
-import math
-from pathlib import Path
-
+from fem.solvers.memory import available_bytes
 from phantoms.errors import SceneError
 
 BASE_BYTES = 0.36e9
@@ -41,17 +39,6 @@ table (up to 1.25 x ``Z``, :data:`sonofem.realtime.POINT_TABLE_MAX_RATIO`)."""
 MEMORY_FRACTION = 0.7
 """Most of the available memory a precompute may be predicted to use (other processes
 share the machine; the fit is not exact): beyond it the path is refused."""
-
-
-def available_bytes() -> float:
-    """``MemAvailable`` of this machine (``/proc/meminfo``), bytes; inf when unknown."""
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return float(line.split()[1]) * 1024.0
-    except OSError:
-        pass
-    return math.inf
 
 
 def estimate_bytes(dofs: int, array_bytes: float) -> dict:
