@@ -9,8 +9,9 @@ and one HDF5 file per frame, the montage PNG, the GIF, the force-depth CSV (and 
 plot). Prints the median wall and CPU (process) time of each kind over the repeats,
 per frame (the kind's whole time / the number of frames) and in all; each repeat
 lays the figures out again, as one CLI run does. The writers are called by their
-public names (``sonofem.frame_io``), so the same script, copied into an older tree,
-times it for a before/after table (``--label``).
+public names (``sonofem.io.frame``; ``sonofem.frame_io`` in a tree before issue 24's
+``sonofem/io/``), so the same script, copied into an older tree, times it for a
+before/after table (``--label``).
 """
 
 from __future__ import annotations
@@ -29,7 +30,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import imaging.io  # noqa: E402
 import phantoms  # noqa: E402
-from sonofem import frame_io, pipeline  # noqa: E402
+from sonofem import pipeline  # noqa: E402
+
+try:
+    from sonofem.io import frame as frame_io
+except ImportError:  # an older tree: the writers were sonofem/frame_io.py (before issue 24)
+    from sonofem import frame_io
 
 KINDS = ("png", "h5", "montage", "gif", "csv")
 

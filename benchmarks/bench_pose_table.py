@@ -130,7 +130,7 @@ def main(argv=None):
     """Print the pose table (Markdown) and write the montages."""
     from benchmarks.machine_info import cpu_model
     from phantoms.pose import MAX_TILT_DEG, push_pose
-    from sonofem.frame_io import write_frame_grid, write_montage
+    from sonofem.io.frame import write_frame_grid, write_montage
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", default="thesis_homogeneous")

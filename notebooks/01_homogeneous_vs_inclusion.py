@@ -50,7 +50,8 @@ import pyvista as pv  # noqa: E402
 import fem  # noqa: E402
 import phantoms  # noqa: E402
 import scatterers  # noqa: E402
-from sonofem import analysis, frame_io, pipeline  # noqa: E402
+from sonofem import analysis, pipeline  # noqa: E402
+from sonofem.io.frame import write_frame_grid  # noqa: E402
 
 pv.OFF_SCREEN = True
 ROOT = notebook.REPO_ROOT
@@ -120,7 +121,7 @@ for name, frames in deformed.items():
         assert abs(np.nanmedian(ratio) - 1) < 0.05  # nearly incompressible (nu 0.49)
 
 # %%
-frame_io.write_frame_grid(rows, OUT / "fig4_3_bmode.png")
+write_frame_grid(rows, OUT / "fig4_3_bmode.png")
 
 # %% [markdown]
 # ## Forces (Figure 4.4 caption)

@@ -47,7 +47,8 @@ import numpy as np  # noqa: E402
 
 import fem  # noqa: E402
 import phantoms  # noqa: E402
-from sonofem import analysis, frame_io, pipeline  # noqa: E402
+from sonofem import analysis, pipeline  # noqa: E402
+from sonofem.io.frame import write_frame_grid  # noqa: E402
 
 ROOT = notebook.REPO_ROOT
 OUT = notebook.output_dir()
@@ -79,7 +80,7 @@ print(f"frames done in {time.perf_counter() - START:.1f} s; forces "
       + ", ".join(f"{f.depth_mm} mm: {f.force_n:.3f} N" for f in deformed[1:]))
 
 # %%
-frame_io.write_frame_grid(rows, OUT / "fig4_11_bmode.png")
+write_frame_grid(rows, OUT / "fig4_11_bmode.png")
 
 # %% [markdown]
 # ## The skin and fat layers

@@ -53,7 +53,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import phantoms
-from sonofem import frame_io
+from sonofem.io.frame import write_frame_grid
 from sonofem.model_compare import compare_models, markdown_table
 
 ROOT = notebook.REPO_ROOT
@@ -184,7 +184,7 @@ for key, r in results.items():
     ncc = [f"NCC {r.rows[i]['ncc']:.3f}" for i in keep]
     rows.append((f"{key}, linear", [r.frames["linear"][i] for i in keep]))
     rows.append((f"{key}, neo-Hookean", [r.frames["neo-hookean"][i] for i in keep], ncc))
-frame_io.write_frame_grid(rows, OUT / "large_deformation_bmode.png")
+write_frame_grid(rows, OUT / "large_deformation_bmode.png")
 
 # %% [markdown]
 # ## What the full run shows

@@ -40,7 +40,8 @@ import numpy as np  # noqa: E402
 import fem  # noqa: E402
 import phantoms  # noqa: E402
 from phantoms.summary import summary  # noqa: E402
-from sonofem import analysis, frame_io, pipeline  # noqa: E402
+from sonofem import analysis, pipeline  # noqa: E402
+from sonofem.io.frame import write_frame_grid  # noqa: E402
 
 ROOT = notebook.REPO_ROOT
 OUT = notebook.output_dir()
@@ -106,7 +107,7 @@ for message in sorted({str(w.message).split(":")[0] for w in caught
     print("LinearRangeWarning:", message)
 print(f"frames done in {time.perf_counter() - START:.1f} s; force at 3 mm "
       f"{frames[1].force_n:.3f} N")
-frame_io.write_frame_grid({"labelled breast volume": frames}, OUT / "volume_bmode.png")
+write_frame_grid({"labelled breast volume": frames}, OUT / "volume_bmode.png")
 
 # %% [markdown]
 # ## What the images show

@@ -81,7 +81,7 @@ def _cmd_validate(args) -> int:
         print("\n".join(plan.lines() + model_lines(scene, plan)))  # sizes refused as run does
     print("scene is valid")
     if args.view:
-        from sonofem.view import render_scene
+        from sonofem.io.view import render_scene
 
         print(f"view       {render_scene(scene, args.view)}")
     return 0
@@ -89,8 +89,9 @@ def _cmd_validate(args) -> int:
 
 def _cmd_run(args) -> int:
     from phantoms import preflight
-    from sonofem import frame_io, pipeline
-    from sonofem.output import shared_staged_directory
+    from sonofem import pipeline
+    from sonofem.io import frame as frame_io
+    from sonofem.io.output import shared_staged_directory
 
     scene = _scene(args)
     comm, rank = _rank()
@@ -156,8 +157,9 @@ def parse_depths(text: str, option: str = "--depths", what: str = "depths in mm"
 
 def _cmd_sweep(args) -> int:
     from phantoms import preflight
-    from sonofem import frame_io, pipeline
-    from sonofem.output import staged_directory
+    from sonofem import pipeline
+    from sonofem.io import frame as frame_io
+    from sonofem.io.output import staged_directory
 
     scene = _scene(args)
     depths = parse_depths(args.depths)
@@ -248,8 +250,9 @@ def _path_depth(scene, args, depths) -> float:
 
 def _cmd_elastography(args) -> int:
     from phantoms import preflight
-    from sonofem import elastography, elastography_io
-    from sonofem.output import staged_directory
+    from sonofem import elastography
+    from sonofem.io import elastography as elastography_io
+    from sonofem.io.output import staged_directory
 
     scene = _scene(args)
     depths = elastography.check_depths(parse_depths(args.depths))
@@ -282,7 +285,7 @@ def _cmd_scatterers(args) -> int:
 
 def _cmd_bench(args) -> int:
     from sonofem import bench
-    from sonofem.output import staged_directory
+    from sonofem.io.output import staged_directory
 
     scene = _scene(args)
     _refuse_existing(args.output, args.overwrite)
@@ -304,7 +307,7 @@ def _depth_warnings(scene, depths_mm=None) -> None:
 
 
 def _refuse_existing(outdir, overwrite: bool) -> None:
-    from sonofem.output import check_output_dir
+    from sonofem.io.output import check_output_dir
 
     check_output_dir(outdir, overwrite=overwrite)
 

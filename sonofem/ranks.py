@@ -83,7 +83,7 @@ class DeformationRecord:
     reaction_force_n : float
         Probe force, N.
     file_attrs : dict
-        The attributes :func:`sonofem.frame_io.write_frame_h5` writes for the deformation
+        The attributes :func:`sonofem.io.frame.write_frame_h5` writes for the deformation
         (``fem_model``, ``J_min``, ...), computed on the rank that had it; no displacement
         field (ranks that need ``displacement_at`` attach their own deformation).
     """
@@ -95,7 +95,7 @@ class DeformationRecord:
     @classmethod
     def of(cls, deformation) -> DeformationRecord:
         """The record of a ``fem`` deformation (linear, neo-Hookean or probe patch)."""
-        from sonofem.frame_io import fem_attrs  # the one list of what a frame file records
+        from sonofem.io.frame import fem_attrs  # the one list of what a frame file records
 
         return cls(depth_mm=float(deformation.depth_mm),
                    reaction_force_n=float(deformation.reaction_force_n),

@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
 def run(args) -> int:
     """Extract the scene's zone and write it (exit status 0)."""
     from phantoms import load_scene
-    from sonofem.output import check_output_file, write_failed
+    from sonofem.io.output import check_output_file, write_failed
 
     if getattr(args, "console", False):  # a process of its own (not tests, notebooks)
         _keep_freed_memory()

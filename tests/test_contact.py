@@ -198,7 +198,7 @@ def test_touch_offset_of_a_rocked_rounded_face():
 
 
 def test_frame_attributes_of_a_contact_frame(level):
-    from sonofem import frame_io
+    from sonofem.io import frame as frame_io
 
     _, (_, deep), prescribed = level
     attrs = frame_io.fem_attrs(deep)

@@ -11,8 +11,9 @@ import pytest
 
 import phantoms
 from fem.evaluation.lattice import sample_centroids_mm
-from sonofem import elastography, elastography_io, pipeline
+from sonofem import elastography, pipeline
 from sonofem.cli import main
+from sonofem.io import elastography as elastography_io
 from tests.conftest import EXAMPLES
 
 DEPTHS = (1.95, 2.05)  # a 0.1 mm step around 2 mm

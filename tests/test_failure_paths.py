@@ -413,7 +413,7 @@ def test_sigint_at_a_stage_leaves_nothing(tmp_path, capsys, monkeypatch, stage):
     import signal
 
     from fem.mesh import volume
-    from sonofem import frame_io
+    from sonofem.io import frame as frame_io
 
     if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
         pytest.skip("SIGINT is not Python's default handler in this process")
@@ -519,7 +519,7 @@ def test_sequence_versions_record_h5py():
     """Debian's python3-h5py has no distribution metadata: the module's __version__."""
     import h5py
 
-    from sonofem import elastography_io
+    from sonofem.io import elastography as elastography_io
 
     assert elastography_io.versions()["h5py"] == h5py.__version__ != "none"
 

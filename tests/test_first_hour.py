@@ -405,7 +405,8 @@ def test_empty_geomobj_with_background_is_a_homogeneous_block(breast_dict):
 
 
 def test_depth_zero_frame_has_force_zero(tmp_path, breast_dict):
-    from sonofem import frame_io, pipeline
+    from sonofem import pipeline
+    from sonofem.io import frame as frame_io
 
     scene = parse_scene(breast_dict)
     frame = pipeline.sweep(scene, [0.0], deform=False)[0]
@@ -426,7 +427,8 @@ def _white_columns(path) -> float:
 
 
 def test_bmode_png_without_blank_canvas_and_montage_colour_bar(tmp_path, breast_dict):
-    from sonofem import frame_io, pipeline
+    from sonofem import pipeline
+    from sonofem.io import frame as frame_io
 
     scene = parse_scene(breast_dict)
     frames = pipeline.sweep(scene, [0.0, 1.0], deform=False)

@@ -117,11 +117,8 @@ def test_back_import_check_sees_function_level_imports(tmp_path):
     assert back_imports(tmp_path) == ["fem/mesh/x.py:2 imports fem/api.py (fem/api.py)"]
 
 
-@pytest.mark.parametrize("module", ["fem", "fem.plan", "fem.evaluation",
-                                    "fem.evaluation.deformation", "fem.presets"])
-def test_fem_parts_without_dolfinx(module):
-    # issue 24: the decision and the results need no dolfinx; a meta-path finder raises on
-    # any import of dolfinx (or PETSc, UFL, basix, FFCx), so a hidden import fails here
+def _import_with_dolfinx_blocked(module):
+    """Import ``module`` in a new interpreter whose meta-path finder refuses dolfinx & co."""
     code = (
         "import sys\n"
         "class Block:\n"
@@ -135,6 +132,25 @@ def test_fem_parts_without_dolfinx(module):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+@pytest.mark.parametrize("module", ["fem", "fem.plan", "fem.evaluation",
+                                    "fem.evaluation.deformation", "fem.presets"])
+def test_fem_parts_without_dolfinx(module):
+    # issue 24: the decision and the results need no dolfinx; a meta-path finder raises on
+    # any import of dolfinx (or PETSc, UFL, basix, FFCx), so a hidden import fails here
+    _import_with_dolfinx_blocked(module)
+
+
+IO_MODULES = ("sonofem.io", "sonofem.io.frame", "sonofem.io.elastography", "sonofem.io.output",
+              "sonofem.io.view")
+
+
+@pytest.mark.parametrize("module", IO_MODULES)
+def test_writers_without_dolfinx(module):
+    # issue 24: the writers (sonofem/io/) need no dolfinx: frame.h5 records its version
+    # ("none" without it), imported inside the function
+    _import_with_dolfinx_blocked(module)
 
 
 LIBRARY = ("phantoms", "fem", "scatterers", "imaging", "sonofem")
@@ -277,7 +293,7 @@ def test_writers_leave_the_matplotlib_backend_alone():
     assert backend_switches(ROOT) == []
     code = ("import matplotlib, tempfile, pathlib, types\n"
             "matplotlib.use('pdf')\n"
-            "from sonofem.frame_io import write_force_depth\n"
+            "from sonofem.io.frame import write_force_depth\n"
             "d = pathlib.Path(tempfile.mkdtemp())\n"
             "frames = [types.SimpleNamespace(depth_mm=x, force_n=0.1 * x) for x in (0, 1, 2)]\n"
             "write_force_depth(frames, d / 'f.csv', d / 'f.png')\n"
@@ -286,6 +302,55 @@ def test_writers_leave_the_matplotlib_backend_alone():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "pdf"
+
+
+def _is_call(node, name):
+    """``node`` is a call of ``name`` (``f(...)``) or of an attribute ``name`` (``x.f(...)``)."""
+    func = node.func if isinstance(node, ast.Call) else None
+    return (isinstance(func, ast.Name) and func.id == name) or (
+        isinstance(func, ast.Attribute) and func.attr == name)
+
+
+def file_writes_outside_io(root):
+    """``path:line`` of every file write of sonofem/ outside sonofem/io/ (issue 24).
+
+    A write is an HDF5 file opened for writing (``h5py.File(path, mode)`` with a mode other
+    than ``"r"``) or a file written under a temporary name and renamed (``atomic_path``:
+    every writer of a result file does so).
+    """
+    out = []
+    for file in sorted((root / "sonofem").rglob("*.py")):
+        path = file.relative_to(root).as_posix()
+        if path.startswith("sonofem/io/"):
+            continue
+        for node in ast.walk(ast.parse(file.read_text())):
+            if not isinstance(node, ast.Call):
+                continue
+            mode = next((k.value for k in node.keywords if k.arg == "mode"),
+                        node.args[1] if len(node.args) > 1 else None)
+            writes_h5 = (_is_call(node, "File") and getattr(node.func, "value", None) is not None
+                         and getattr(node.func.value, "id", "") == "h5py"
+                         and not (isinstance(mode, ast.Constant) and mode.value == "r"))
+            if writes_h5 or _is_call(node, "atomic_path"):
+                out.append(f"{path}:{node.lineno}")
+    return out
+
+
+def test_the_writers_live_in_sonofem_io():
+    # issue 24: frame.h5, bmode.png, sequence.h5, ... are written by sonofem/io/ only
+    assert file_writes_outside_io(ROOT) == []
+
+
+def test_write_check_sees_writes_outside_io(tmp_path):
+    # a made-up sonofem/x.py writing HDF5 twice (lines 2, 4) and atomically (line 5); its
+    # read (line 3) is allowed, and so is the same write in sonofem/io/
+    (tmp_path / "sonofem" / "io").mkdir(parents=True)
+    source = ("import h5py\nh5py.File(p, 'w')\nh5py.File(p, 'r')\nh5py.File(p, mode='a')\n"
+              "with atomic_path(p) as tmp:\n    pass\n")
+    (tmp_path / "sonofem" / "x.py").write_text(source)
+    (tmp_path / "sonofem" / "io" / "y.py").write_text(source)
+    assert file_writes_outside_io(tmp_path) == ["sonofem/x.py:2", "sonofem/x.py:4",
+                                                "sonofem/x.py:5"]
 
 
 def test_benchmarks_do_not_import_the_tests():

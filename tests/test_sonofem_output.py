@@ -4,7 +4,7 @@ import pytest
 
 from phantoms import SceneError
 from sonofem.cli import parse_depths
-from sonofem.output import staged_directory
+from sonofem.io.output import staged_directory
 
 
 def test_staged_directory_appears_only_when_complete(tmp_path):

@@ -256,7 +256,7 @@ def test_volume_is_held_once_not_copied(tmp_path):
     path = tmp_path / "labels.npy"
     np.save(path, two_label_array())
     scene = parse_quiet(volume_scene(path, Spacing={"x": 0.5, "y": 0.5, "z": 0.5}), "s.json")
-    from sonofem.frame_io import scene_json
+    from sonofem.io.frame import scene_json
 
     vol = scene.phantom.objects[0]
     assert copy.deepcopy(scene).phantom.objects[0].labels is vol.labels
@@ -469,7 +469,7 @@ def test_nifti_with_scaled_values_is_not_a_label_map(tmp_path):
 def test_view_of_a_dicom_scene(dicom_series, tmp_path):
     import matplotlib.image
 
-    from sonofem.view import render_scene
+    from sonofem.io.view import render_scene
 
     scene = parse_scene(scus_dicom_scene(dicom_series), source=str(tmp_path / "s.json"))
     img = matplotlib.image.imread(render_scene(scene, tmp_path / "d.png", size=(500, 400)))

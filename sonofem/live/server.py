@@ -280,8 +280,9 @@ def compression_frames(frames) -> list:
 
 def write_recording(frames, folder) -> list[Path]:
     """``sequence.h5`` with the true motion (no speckle tracking), strain PNGs and GIF."""
-    from sonofem import elastography, elastography_io
-    from sonofem.output import staged_directory
+    from sonofem import elastography
+    from sonofem.io import elastography as elastography_io
+    from sonofem.io.output import staged_directory
 
     seq = elastography.sequence_from_frames(frames, track=False)
     folder = Path(folder)

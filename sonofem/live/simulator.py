@@ -238,10 +238,10 @@ def turn_deg(scene: Scene) -> float:
 def save_frame(frame, folder) -> list[Path]:
     """``bmode.png`` and ``frame.h5`` of one frame, as ``sonofem run`` writes them.
 
-    The folder appears complete or not at all (:func:`sonofem.output.staged_directory`).
+    The folder appears complete or not at all (:func:`sonofem.io.output.staged_directory`).
     """
-    from sonofem import frame_io
-    from sonofem.output import staged_directory
+    from sonofem.io import frame as frame_io
+    from sonofem.io.output import staged_directory
 
     folder = Path(folder)
     with staged_directory(folder) as stage:

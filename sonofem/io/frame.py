@@ -12,7 +12,12 @@ import numpy as np
 import imaging
 from imaging.io import bmode_canvas, write_png
 from phantoms import Scene
-from sonofem.output import atomic_path
+from sonofem.io.output import atomic_path
+
+__all__ = ["GRID_DPI", "PANEL_INCHES", "colour_bar_pixels", "dolfinx_version", "fem_attrs",
+           "frame_grid_pixels", "montage_rows", "scene_json", "write_force_depth",
+           "write_frame_grid", "write_frame_h5", "write_frame_png", "write_gif",
+           "write_montage"]
 
 
 def scene_json(scene: Scene) -> str:

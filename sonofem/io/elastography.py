@@ -13,8 +13,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from sonofem.frame_io import dolfinx_version, scene_json
-from sonofem.output import atomic_path
+from sonofem.io.frame import dolfinx_version, scene_json
+from sonofem.io.output import atomic_path
+
+__all__ = ["strain_range", "versions", "write_sequence", "write_sequence_gif",
+           "write_sequence_h5", "write_strain_pngs"]
 
 
 def versions() -> dict:
