@@ -1,6 +1,7 @@
 """The design card's import rule: phantoms, scatterers and imaging never import dolfinx."""
 
 import ast
+import json
 import subprocess
 import sys
 
@@ -351,6 +352,80 @@ def test_write_check_sees_writes_outside_io(tmp_path):
     (tmp_path / "sonofem" / "io" / "y.py").write_text(source)
     assert file_writes_outside_io(tmp_path) == ["sonofem/x.py:2", "sonofem/x.py:4",
                                                 "sonofem/x.py:5"]
+
+
+DEPRECATED_ALIASES = {"sonofem.frame_io": "sonofem.io.frame",
+                      "sonofem.elastography_io": "sonofem.io.elastography"}
+"""Old names of moved modules, kept for users' notebooks (issue 24): removed in sonofem 0.2.0."""
+
+
+def alias_extra_statements(path, new):
+    """``line: statement`` of an alias module's statements beyond re-exporting ``new``.
+
+    Allowed: the docstring, ``import warnings``, ``from <new> import ...``, ``__all__ = [...]``
+    (strings) and one ``warnings.warn(..., DeprecationWarning, ...)``.
+    """
+    out = []
+    body = ast.parse(path.read_text()).body
+    for i, node in enumerate(body):
+        call = node.value if isinstance(node, ast.Expr) else None
+        allowed = (
+            (i == 0 and isinstance(call, ast.Constant) and isinstance(call.value, str))
+            or (isinstance(node, ast.Import) and [a.name for a in node.names] == ["warnings"])
+            or (isinstance(node, ast.ImportFrom) and node.module == new and not node.level)
+            or (isinstance(node, ast.Assign) and [getattr(x, "id", "") for x in node.targets]
+                == ["__all__"] and isinstance(node.value, ast.List | ast.Tuple)
+                and all(isinstance(e, ast.Constant) for e in node.value.elts))
+            or (_is_call(call, "warn") and getattr(call.func.value, "id", "") == "warnings"
+                and any(getattr(a, "id", "") == "DeprecationWarning" for a in call.args)))
+        if not allowed:
+            out.append(f"{node.lineno}: {ast.unparse(node).splitlines()[0]}")
+    return out
+
+
+@pytest.mark.parametrize("old", sorted(DEPRECATED_ALIASES))
+def test_old_writer_names_only_re_export(old):
+    # issue 24: sonofem.frame_io and sonofem.elastography_io stay importable for users'
+    # notebooks: the new module's public names, the same objects, one DeprecationWarning
+    # (pointing at the user's import) naming the new module and the release removing it
+    new = DEPRECATED_ALIASES[old]
+    path = ROOT / (old.replace(".", "/") + ".py")
+    assert alias_extra_statements(path, new) == []
+    code = ("import importlib, json, warnings\n"
+            "with warnings.catch_warnings(record=True) as caught:\n"
+            "    warnings.simplefilter('always')\n"
+            f"    import {old}\n"
+            f"    import {old}\n"  # a second import warns no more
+            f"old, new = importlib.import_module({old!r}), importlib.import_module({new!r})\n"
+            "print(json.dumps({'warnings': [[w.category.__name__, str(w.message), w.filename]\n"
+            "                               for w in caught],\n"
+            "                  'all': old.__all__ == new.__all__,\n"
+            "                  'same': all(getattr(old, n) is getattr(new, n)\n"
+            "                              for n in new.__all__),\n"
+            "                  'doc': old.__doc__}))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    got = json.loads(out.stdout)
+    assert [w[0] for w in got["warnings"]] == ["DeprecationWarning"], got["warnings"]
+    _, message, filename = got["warnings"][0]
+    assert new in message and "0.2.0" in message and filename == "<string>"
+    assert got["all"] and got["same"]
+    assert new in got["doc"] and "removed in sonofem 0.2.0" in got["doc"]
+
+
+def test_library_does_not_import_the_old_writer_names():
+    # an import of an alias from the library would warn every user
+    assert sorted(m for m, deps in import_graph(ROOT).items()
+                  if deps & set(DEPRECATED_ALIASES) and m not in DEPRECATED_ALIASES) == []
+
+
+def test_alias_check_sees_more_than_re_exports(tmp_path):
+    # a made-up alias that keeps a function (line 3) and imports another module (line 5)
+    (tmp_path / "old.py").write_text(
+        '"""Old name."""\nfrom sonofem.io.frame import write_gif\ndef f():\n    pass\n'
+        "from sonofem.io.view import render_scene\n__all__ = ['write_gif']\n")
+    assert alias_extra_statements(tmp_path / "old.py", "sonofem.io.frame") == [
+        "3: def f():", "5: from sonofem.io.view import render_scene"]
 
 
 def test_benchmarks_do_not_import_the_tests():
