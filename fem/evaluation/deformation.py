@@ -301,7 +301,7 @@ class DeformationResult(Protocol):
     :class:`fem.hyperelastic.model.NonlinearDeformation`, and the real-time results
     :class:`fem.realtime.patch.PatchDeformation` (condensed linear response) and
     :class:`fem.reduced.response.ReducedDeformation` (reduced neo-Hookean response; their
-    ``min_jacobian`` is NaN, not computed); the frame writers (:mod:`sonofem.frame_io`) read
+    ``min_jacobian`` is NaN, not computed); the frame writers (:mod:`sonofem.io.frame`) read
     nothing else. ``gradient_at`` is :func:`fem.evaluation.gradient.central_gradient` of
     ``displacement_at`` for every one of them.
     """

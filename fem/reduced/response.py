@@ -175,7 +175,7 @@ class ReducedDeformation(GradientFromDisplacement):
 
     @property
     def file_attrs(self) -> dict:
-        """What ``frame.h5`` records of this deformation (:mod:`sonofem.frame_io`).
+        """What ``frame.h5`` records of this deformation (:mod:`sonofem.io.frame`).
 
         The model, the response kind and its validated error bounds.
         """
