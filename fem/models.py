@@ -9,11 +9,15 @@ of its range: when its compression outside the footprint's rim layer,
 ``1 - min det(I + grad u)``, exceeds :data:`AUTO_MAX_COMPRESSION`. It says so in one
 line on stderr with the figure that decided. ``auto`` is the default (issue 13).
 
-Where the neo-Hookean model cannot press the scene (:func:`fem.plan.linear_only`: a turned or
-tilted probe, ``FEM.Patch "contact"``, ``FEM.Element`` P1, P2 with ``nu >= 0.499``) or its
-load path stops short of the depth, ``auto`` keeps the linear solution and, when that is
-out of its range, says so in one stderr line naming why (the frame's ``fem_model`` is
-``linear``). An explicit ``"neo-hookean"`` is refused for such scenes instead.
+The neo-Hookean model presses a level probe, aligned with the block or turned about the
+surface normal by any angle (the aligned mesh twisted, :mod:`fem.mesh.turn`; the face's gap
+in the footprint's own axes, :mod:`fem.mesh.probe_face`). Where it cannot press the scene
+(:func:`fem.plan.linear_only`: a tilted probe, ``FEM.Patch "contact"``, ``FEM.Element`` P1,
+P2 with ``nu >= 0.499``) or its load path stops short of the depth, ``auto`` keeps the linear
+solution and, when that is out of its range, says so in one stderr line naming why (the
+frame's ``fem_model`` is ``linear``). An explicit ``"neo-hookean"`` is refused for such
+scenes instead. The precomputed neo-Hookean response of ``sweep --path`` (fem/reduced/)
+slides an aligned probe only (:func:`linear_only`).
 """
 
 from __future__ import annotations
@@ -86,7 +90,8 @@ def hyperelastic_mesh(scene: Scene, max_depth_mm: float, **overrides) -> dict:
         coarse = replace(settings, preset=ROUNDED_FACE_PRESETS[settings.preset])
         sizes, margin = presets.resolve(coarse).sizes, 0.0
     cls = hyperelastic_class(scene.phantom, settings.element)  # refused before the mesh
-    axes = contact_axes(scene.grid, scene.phantom, probe, sizes, symmetry, margin)
+    # a turned footprint: the aligned probe's axes, twisted by the Volume (fem.mesh.turn)
+    axes = contact_axes(scene.grid, scene.phantom, probe.reference(), sizes, symmetry, margin)
     element = "TH" if cls is MixedHyperelasticFEM else (settings.element or "P2")
     what = (f"the neo-Hookean mesh of FEM.Preset {settings.preset!r}"
             + (f" with a {radius:g} mm rounded face (a contact band of "
@@ -161,5 +166,10 @@ def resolve_model(scene: Scene, model=None) -> str:
 
 
 def linear_only(scene: Scene, model=None) -> str | None:
-    """Why the neo-Hookean model cannot press the scene: :func:`fem.plan.linear_only`."""
-    return plan_linear_only(scene)
+    """Why the precomputed neo-Hookean response (``sweep --path``) cannot slide this probe.
+
+    None when it can: :func:`fem.plan.linear_only` of kind ``path`` (fem/reduced/ slides an
+    aligned probe only; a single frame's rule, which takes a turned probe too, is
+    ``fem.plan.linear_only(scene)``).
+    """
+    return plan_linear_only(scene, kind="path")

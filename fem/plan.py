@@ -25,7 +25,7 @@ from fem.mesh.symmetry import detect_symmetry
 from fem.solvers import memory
 from fem.solvers.limits import MAX_DIRECT_DOFS, tensor_mesh_dofs
 from phantoms.errors import SceneError
-from phantoms.pose import MAX_TILT_DEG, push_pose
+from phantoms.pose import MAX_TILT_DEG, neo_hookean_tilt_message, push_pose
 from phantoms.scene import AUTO_MAX_COMPRESSION, MODELS, Scene
 
 KINDS = ("frame", "depth-sweep", "force-sweep", "path", "elastography", "bench")
@@ -177,18 +177,25 @@ def nonlinear_element(phantom, element=None) -> str:
     return "P2"
 
 
-def linear_only(scene: Scene) -> str | None:
+def linear_only(scene: Scene, kind: str = "frame") -> str | None:
     """Why the neo-Hookean model cannot press this scene, or None when it can (no mesh).
 
-    The neo-Hookean face (:mod:`fem.mesh.probe_face`) is pressed by an aligned, level probe
-    with a prescribed patch, with a P2 or TH element that takes the materials.
+    The neo-Hookean face (:mod:`fem.mesh.probe_face`) is pressed by a level probe, aligned
+    with the block or turned about the surface normal by any angle (the aligned mesh
+    twisted, :mod:`fem.mesh.turn`), with a prescribed patch, with a P2 or TH element that
+    takes the materials. ``kind`` ``"path"``: the precomputed neo-Hookean response of a
+    probe path (fem/reduced/, its probe-frame lattice along world x or z) also needs the
+    probe aligned with the block.
     """
     if scene.fem.patch == "contact":
         return 'FEM.Patch "contact" is solved with the linear model only'
     pose = push_pose(scene.zone, MAX_TILT_DEG)
-    if not pose.aligned:
-        return (f"the neo-Hookean model presses aligned, level probes only (this one is turned "
-                f"{pose.turn_deg:+.3g} deg, tilted {pose.tilt_deg:.3g} deg)")
+    if pose.tilt_deg > 0:
+        return (f"the neo-Hookean model presses level probes only (this one is tilted "
+                f"{pose.tilt_deg:.3g} deg; turned about the normal is taken)")
+    if kind == "path" and not pose.aligned:
+        return (f"the precomputed neo-Hookean response (fem.reduced) slides probes aligned "
+                f"with the block only (this one is turned {pose.turn_deg:+.3g} deg)")
     try:
         nonlinear_element(scene.phantom, scene.fem.element)
     except SceneError as exc:
@@ -203,14 +210,21 @@ def _refuse_neo_hookean(scene: Scene, requested: str) -> None:
         raise SceneError(
             f'FEM.Patch "contact" is solved for FEM.Model "linear" only, not {requested!r}; '
             'set FEM.Model "linear" (or "auto") or FEM.Patch "prescribed"', "FEM.Patch")
-    if not pose.aligned:
-        raise SceneError(
-            f"FEM.Model {requested!r} presses a probe aligned with the block only (lateral "
-            f"along world x or z, level); this pose is turned {pose.turn_deg:+.3g} deg and "
-            f"tilted {pose.tilt_deg:.3g} deg: set "
-            'FEM.Model "linear" (or "auto"), or AcquisitionZone.Rotation to an aligned pose',
-            "FEM.Model")
+    if pose.tilt_deg > 0:
+        raise SceneError(neo_hookean_tilt_message(requested, pose), "FEM.Model")
     nonlinear_element(scene.phantom, scene.fem.element)  # raises for P1 or a locking nu
+
+
+def _refuse_reduced(scene: Scene, requested: str) -> None:
+    """An explicit ``neo-hookean`` probe path where the precomputed response cannot slide."""
+    pose = push_pose(scene.zone, MAX_TILT_DEG)
+    if not pose.aligned and pose.tilt_deg == 0:
+        raise SceneError(
+            f"FEM.Model {requested!r} slides a probe path with the precomputed neo-Hookean "
+            f"response (fem.reduced), which takes a probe aligned with the block only; this "
+            f"one is turned {pose.turn_deg:+.3g} deg: set FEM.Model \"linear\" (or \"auto\"), "
+            "or AcquisitionZone.Rotation to an aligned pose (a single frame, run or sweep "
+            "--depths, takes the turn)", "AcquisitionZone.Rotation")
 
 
 def _symmetry(scene: Scene, resolved, tilted_probe: bool) -> Choice:
@@ -317,9 +331,9 @@ def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = No
     Raises
     ------
     phantoms.SceneError
-        Unknown model, kind or preset; ``neo-hookean`` with the contact patch, a turned or
-        tilted probe, ``FEM.Element "P1"`` or ``"P2"`` with ``nu >= 0.499``; a force sweep
-        of the contact model.
+        Unknown model, kind or preset; ``neo-hookean`` with the contact patch, a tilted
+        probe (a turned one for a probe path), ``FEM.Element "P1"`` or ``"P2"`` with
+        ``nu >= 0.499``; a force sweep of the contact model.
     """
     if kind not in KINDS:
         raise ValueError(f"unknown plan kind {kind!r}; use one of {list(KINDS)}")
@@ -337,6 +351,8 @@ def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = No
     contact = needs_contact(scene)
     pose_choice = Choice(f"turned {pose.turn_deg:+.3g} deg, tilted {pose.tilt_deg:.3g} deg",
                          "aligned with the block" if pose.aligned else
+                         "turned about the normal: the aligned mesh, twisted (fem.mesh.turn)"
+                         if pose.tilt_deg == 0 else
                          "not aligned with the block: the mesh follows the face")
     patch = Choice(settings.patch, 'unilateral contact with the rounded face (FEM.Patch "contact")'
                    if settings.patch == "contact" else "the footprint's displacement imposed")
@@ -355,7 +371,9 @@ def make_plan(scene: Scene, *, model: str | None = None, preset: str | None = No
     linear_element = Choice(resolved.element, "FEM.Element" if settings.element else
                             f"preset {settings.preset}")
     if kind == "path":  # the response is chosen as the frame's model (sonofem.realtime_reduced)
-        reason = linear_only(scene) if requested == "auto" else None
+        if requested == "neo-hookean":
+            _refuse_reduced(scene, requested)
+        reason = linear_only(scene, kind="path") if requested == "auto" else None
         if requested == "linear" or reason:
             return plan("realtime", Choice("linear", f"auto, linear here: {reason}" if reason
                                            else "a probe path slides the precomputed linear "

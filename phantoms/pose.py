@@ -146,6 +146,18 @@ def push_pose(zone: AcquisitionZone, max_tilt_deg: float = 0.0) -> PushPose:
     return PushPose(axis, float(turn), tilt if tilt > _ANGLE_TOL_DEG else 0.0, rock, fan, frame)
 
 
+def neo_hookean_tilt_message(requested: str, pose: PushPose) -> str:
+    """The refusal of ``FEM.Model`` ``requested`` (neo-hookean) for a tilted probe.
+
+    The neo-Hookean face (fem/mesh/probe_face.py) is level: turned about the surface
+    normal by any angle, not rocked or fanned (the linear models press those).
+    """
+    return (f"FEM.Model {requested!r} presses a level probe only (turned about the surface "
+            f"normal by any angle, not tilted); this pose is tilted {pose.tilt_deg:.3g} deg "
+            f"(rocked {pose.rock_deg:+.3g}, fanned {pose.fan_deg:+.3g}): set "
+            'FEM.Model "linear" (or "auto"), or AcquisitionZone.Rotation to a level pose')
+
+
 def check_push_pose(zone: AcquisitionZone, max_tilt_deg: float = 0.0) -> int:
     """Check that the FEM can push with this pose; return the nearest lateral world axis.
 

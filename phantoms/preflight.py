@@ -17,6 +17,7 @@ from phantoms.pose import (
     MAX_TILT_DEG,
     check_footprint_on_face,
     footprint_extent_mm,
+    neo_hookean_tilt_message,
     push_pose,
     turn_radii_mm,
     zone_footprint_mm,
@@ -113,8 +114,8 @@ def check_pose_model(scene: Scene) -> None:
     """Raise :class:`SceneError` unless the scene's FEM settings can press its probe pose.
 
     Both patches take any turn about the normal and tilts up to
-    :data:`phantoms.pose.MAX_TILT_DEG`, with the linear model only when the pose is not
-    aligned with the block (the neo-Hookean face of :mod:`fem.mesh.probe_face` is axis-aligned).
+    :data:`phantoms.pose.MAX_TILT_DEG`, with the linear model only when the face is tilted
+    (the neo-Hookean face of :mod:`fem.mesh.probe_face` is level; it takes any turn).
     ``FEM.Model "auto"`` is never refused here: it keeps the linear model for such a
     scene (:func:`fem.plan.make_plan`, which refuses these combinations too).
     """
@@ -129,13 +130,8 @@ def check_pose_model(scene: Scene) -> None:
         raise SceneError(
             f'FEM.Patch "contact" is solved for FEM.Model "linear" only, not {fem.model!r}; '
             'set FEM.Model "linear" (or "auto") or FEM.Patch "prescribed"', "FEM.Patch")
-    if not pose.aligned and fem.model == "neo-hookean":
-        raise SceneError(
-            f"FEM.Model {fem.model!r} presses a probe aligned with the block only (lateral "
-            f"along world x or z, level); this pose is turned {pose.turn_deg:+.3g} deg and "
-            f"tilted {pose.tilt_deg:.3g} deg: set "
-            'FEM.Model "linear" (or "auto"), or AcquisitionZone.Rotation to an aligned pose',
-            "FEM.Model")
+    if pose.tilt_deg > 0 and fem.model == "neo-hookean":
+        raise SceneError(neo_hookean_tilt_message(fem.model, pose), "FEM.Model")
 
 
 MAX_DEPTH_FRACTION = 0.9

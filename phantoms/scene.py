@@ -38,8 +38,8 @@ DEFAULT_MODEL = "auto"
 """``FEM.Model`` when the scene has none: linear while its compression outside the rim
 layer, ``1 - min det(I + grad u)``, is at most 0.07, else neo-Hookean (issue 13's rule,
 measured in docs/bench-hyperelastic.md; :mod:`fem.models`). Where the neo-Hookean model
-cannot press the scene (a turned or tilted probe, ``FEM.Patch "contact"``, real-time
-sliding) ``auto`` keeps the linear model and says why (:func:`fem.plan.linear_only`)."""
+cannot press the scene (a tilted probe, ``FEM.Patch "contact"``; a turned probe's real-time
+sliding, ``--path``) ``auto`` keeps the linear model and says why (:func:`fem.plan.linear_only`)."""
 AUTO_MAX_COMPRESSION = 0.07
 """``auto``'s threshold on the linear ``1 - min det(I + grad u)`` outside the rim layer (its
 measurement: :data:`fem.models.AUTO_MAX_COMPRESSION`, docs/bench-hyperelastic.md)."""

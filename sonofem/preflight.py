@@ -47,7 +47,7 @@ def path_lines(scene: Scene, positions_mm, depth_mm: float, cache_dir=None) -> l
     reduced = ("precompute the neo-Hookean response (fem.reduced): its training estimate and "
                "budget are checked when it starts")
     name = requested_model(scene)
-    maybe = name == "auto" and depth_mm > 0 and linear_only(scene) is None
+    maybe = name == "auto" and depth_mm > 0 and linear_only(scene, kind="path") is None
     if name == "neo-hookean" and depth_mm > 0:
         return lines + [reduced]
     centres = realtime.footprint_centres(scene, positions_mm)

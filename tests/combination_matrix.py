@@ -146,9 +146,10 @@ class Outcome:
 def expected(cell: Cell) -> Outcome:
     """The rule table (README "Model", "Axes", ``sweep --path``, ``bench``; fem/plan.py).
 
-    - ``neo-hookean`` presses aligned, level probes with the prescribed patch only
-      (refused: ``FEM.Patch`` for the contact patch, ``FEM.Model`` for a turned or tilted
-      probe);
+    - ``neo-hookean`` presses level probes (aligned, or turned about the normal: issue 26)
+      with the prescribed patch only (refused: ``FEM.Patch`` for the contact patch,
+      ``FEM.Model`` for a tilted probe); its precomputed response for ``--path``
+      (fem/reduced/) slides an aligned probe only (``AcquisitionZone.Rotation``);
     - a force sweep is for the prescribed patch and a level probe (``--forces``);
     - ``--path`` slides the prescribed face of a level probe (``FEM.Patch``,
       ``AcquisitionZone.Rotation``); ``bench`` times the linear model's configurations of
@@ -167,10 +168,11 @@ def expected(cell: Cell) -> Outcome:
       ``--path`` takes the linear response (below); ``fast`` and ``balanced`` predict at most
       1.4 GB; the reduced neo-Hookean response has its own training budget
       (fem/reduced/train.py);
-    - ``auto`` is linear where the neo-Hookean model cannot go (contact, turned or tilted)
-      and neo-Hookean at :data:`DEPTH_MM` elsewhere (compression 0.207 > 0.07); ``--path``
-      keeps the linear probe response under ``linear`` (and ``auto`` where the neo-Hookean
-      model cannot go) and slides the precomputed neo-Hookean response (fem/reduced) under
+    - ``auto`` is linear where the neo-Hookean model cannot go (contact or tilted) and
+      neo-Hookean at :data:`DEPTH_MM` elsewhere, turned probes included (compression 0.207
+      aligned, 0.208 turned, > 0.07); ``--path`` keeps the linear probe response under
+      ``linear`` (and ``auto`` where the precomputed neo-Hookean response cannot go: a
+      turned probe too) and slides the precomputed neo-Hookean response (fem/reduced) under
       ``neo-hookean`` and ``auto`` (the same compression at the path's depth).
     """
     tilted = cell.pose in ("rocked", "rocked-turned")
@@ -180,8 +182,10 @@ def expected(cell: Cell) -> Outcome:
     if cell.model == "neo-hookean" and cell.command != "bench":
         if contact:
             refused.append("FEM.Patch")
-        if not aligned:
+        if tilted:
             refused.append("FEM.Model")
+        elif not aligned and cell.command == "sweep-path":  # fem/reduced: aligned only
+            refused.append("AcquisitionZone.Rotation")
     if cell.command == "sweep-forces" and (contact or tilted):
         refused.append("--forces")
     if cell.command == "sweep-path" and (contact or tilted):
@@ -205,7 +209,7 @@ def expected(cell: Cell) -> Outcome:
         return Outcome(fem_model="linear")
     if cell.model == "neo-hookean":
         return Outcome(fem_model="neo-hookean")
-    return Outcome(fem_model="neo-hookean" if aligned and not contact else "linear")
+    return Outcome(fem_model="neo-hookean" if not tilted and not contact else "linear")
 
 
 MACHINE_BYTES = 16e9

@@ -1,5 +1,5 @@
 """``FEM.Model "auto"``, the default (issue 13): when it switches, when it stays linear, and
-what it does where the neo-Hookean model cannot go (turned probe, contact patch).
+what it does where the neo-Hookean model cannot go (tilted probe, contact patch).
 
 One small fast scene: a 10 x 6 x 10 mm block (50 kPa, nu 0.45) under a 4 x 1 mm footprint,
 ``FEM.Model`` unset. Its linear compression ``1 - min det(I + grad u)`` outside the rim layer
@@ -79,25 +79,43 @@ def test_auto_stays_linear_and_bit_identical_at_a_shallow_depth(capsys):
     assert "FEM.Model auto" not in capsys.readouterr().err
 
 
-def test_auto_with_a_turned_probe_keeps_linear_and_says_why(capsys):
-    # a probe turned 30 degrees on the skin: the neo-Hookean face is axis-aligned
-    # (fem.plan.linear_only), so auto is not refused (validate passes, the
-    # summary says linear) and keeps the linear solution (bit-identical to "linear"),
-    # saying why: its compression at 1 mm, measured 0.208 (the aligned probe's 0.207)
+def test_auto_with_a_turned_probe_switches_to_neo_hookean(capsys):
+    # issue 26: a probe turned 30 degrees on the skin is pressed by the neo-Hookean model
+    # (the aligned mesh twisted), so auto switches as for the aligned probe: its linear
+    # compression at 1 mm, measured 0.208 (the aligned probe's 0.207), exceeds 0.07
     turned = ph.parse_scene(small(1.0, TURN_30, Symmetry=False))
-    preflight.check(turned)  # an explicit neo-hookean is refused here (test_probe_poses)
+    preflight.check(turned)
     plan = "\n".join(fem.make_plan(turned).lines())  # what sonofem validate prints
-    assert "auto, linear here: the neo-Hookean model presses aligned" in plan
+    assert "plan       frame, FEM.Model auto -> auto" in plan
     auto = fem.solve(turned, comm=COMM)
     err = capsys.readouterr().err
-    linear = fem.solve(ph.parse_scene(small(1.0, TURN_30, Symmetry=False, Model="linear")),
+    assert auto.fem_model == "neo-hookean"
+    assert ("FEM.Model auto: linear compression 1 - min det(I + grad u) = 0.208 > 0.07 at 1 mm, "
+            "solving neo-Hookean") in err
+    explicit = fem.solve(ph.parse_scene(small(1.0, TURN_30, Model="neo-hookean")), comm=COMM)
+    assert auto.reaction_force_n == pytest.approx(explicit.reaction_force_n, rel=1e-12)
+    assert np.abs(auto.displacement_at(POINTS) - explicit.displacement_at(POINTS)).max() < 1e-12
+
+
+def test_auto_with_a_tilted_probe_keeps_linear_and_says_why(capsys):
+    # a probe rocked 15 degrees in its plane: the neo-Hookean face is level
+    # (fem.plan.linear_only), so auto is not refused (validate passes) and keeps the
+    # linear solution of the tilted face (fem.linear.contact's bilateral variant,
+    # bit-identical to "linear"), saying why when it is out of its range at 1 mm
+    rock = [TURN_30[0], {"Angle": 15, "Axis": {"x": 1, "y": 0, "z": 0}}]
+    tilted = ph.parse_scene(small(1.0, rock, Resolution=2.0))
+    preflight.check(tilted)  # an explicit neo-hookean is refused here (test_probe_poses)
+    plan = "\n".join(fem.make_plan(tilted).lines())
+    assert "auto, linear here: the neo-Hookean model presses level probes only" in plan
+    auto = fem.solve(tilted, comm=COMM)
+    err = capsys.readouterr().err
+    linear = fem.solve(ph.parse_scene(small(1.0, rock, Resolution=2.0, Model="linear")),
                        comm=COMM)
     assert getattr(auto, "fem_model", "linear") == "linear"
     assert np.array_equal(auto.displacement_at(POINTS), linear.displacement_at(POINTS))
     assert err.count("FEM.Model auto") == 1
-    assert ("FEM.Model auto: linear compression 1 - min det(I + grad u) = 0.208 > 0.07 at 1 mm, "
-            "but the neo-Hookean model presses aligned, level probes only (this one is turned "
-            "+30 deg, tilted 0 deg): keeping the linear model") in err
+    assert "but the neo-Hookean model presses level probes only (this one is tilted 15 deg; " \
+        "turned about the normal is taken): keeping the linear model" in err
 
 
 def test_auto_with_the_contact_patch_keeps_linear_and_says_why(capsys):

@@ -81,3 +81,28 @@ def test_contact_set_changing_on_one_rank_only():
         f_rel = abs(par.reaction_force_n / ser.reaction_force_n - 1.0)
         assert WORLD.allreduce(f_rel, op=MPI.MAX) < 1e-8
     assert serial_changes > 0  # the serial path's contact set changes too
+
+
+def test_turned_probe_parallel_path_equals_serial():
+    # issue 26: a probe turned 30 degrees, the aligned mesh twisted (fem.mesh.turn): each
+    # rank maps its slab of points, the top dofs' face gap is taken on their world
+    # positions and the field gathered onto the aligned lattice (point_map). 12 x 6 x 12 mm
+    # block of tests/test_hyperelastic_turned.py, 2 mm edges, 0.3 mm, full model
+    from fem import models
+    from tests.test_hyperelastic_turned import neo_hookean
+    from tests.test_probe_poses import _turn, _zone_points
+
+    scene = neo_hookean(_turn(30))
+    frames = []
+    for comm in (WORLD, MPI.COMM_SELF):
+        model = models.build_hyperelastic(scene, 0.3, comm=comm)
+        frames.append(model.solve(0.3))
+        model.release()
+    par, ser = frames
+    assert par.unit.point_map is not None
+    _, pts = _zone_points(scene)
+    u_par, u_ser = par.displacement_at(pts), ser.displacement_at(pts)
+    err = np.abs(u_par - u_ser).max() / np.abs(u_ser).max()
+    assert WORLD.allreduce(err, op=MPI.MAX) < 1e-8  # as the aligned probe's (issue 13)
+    f_rel = abs(par.reaction_force_n / ser.reaction_force_n - 1.0)
+    assert WORLD.allreduce(f_rel, op=MPI.MAX) < 1e-8

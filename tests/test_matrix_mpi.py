@@ -34,10 +34,11 @@ RUNS = [
     Cell("volume", "neo-hookean", "prescribed", "aligned", "fast", "run"),
     Cell("dicom", "auto", "contact", "turned", "fast", "sweep"),
     Cell("primitives", "linear", "prescribed", "rocked", "fast", "elastography"),
+    Cell("volume", "neo-hookean", "prescribed", "turned", "fast", "sweep"),  # issue 26
 ]
 REFUSALS = [
     Cell("primitives", "neo-hookean", "contact", "aligned", "fast", "run"),
-    Cell("volume", "neo-hookean", "prescribed", "turned", "fast", "sweep"),
+    Cell("volume", "neo-hookean", "prescribed", "rocked", "fast", "sweep"),
     Cell("primitives", "auto", "prescribed", "rocked", "fast", "sweep-forces"),
     Cell("dicom", "linear", "contact", "aligned", "fast", "sweep-path"),
     Cell("primitives", "linear", "prescribed", "aligned", "accurate", "sweep-path"),  # memory

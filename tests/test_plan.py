@@ -5,6 +5,7 @@ footprint, ``fast`` preset). Every expected route and refusal follows from the r
 README "FEM.Model" (issue 13) and issue 24's defects; none needs a solve.
 """
 
+import json
 import subprocess
 import sys
 
@@ -15,6 +16,8 @@ import phantoms as ph
 from fem.plan import make_plan
 from tests.conftest import EXAMPLES, ROOT
 from tests.test_auto_model import TURN_30, small
+
+ROCK_15 = [TURN_30[0], {"Angle": 15, "Axis": {"x": 1, "y": 0, "z": 0}}]  # rocked in plane
 
 
 def plan_of(depth_mm=1.0, rotation=None, model=None, kind="frame", **fem_keys):
@@ -42,10 +45,19 @@ def test_routes_of_the_model_settings():
     assert plan_of(Model="linear").route == "linear"
     assert plan_of(model="neo-hookean").route == "neo-hookean"  # --model wins over the scene
     assert plan_of(Model="neo-hookean", model="linear").route == "linear"
-    # auto where the neo-Hookean model cannot go: linear, with the reason it will say
+    # issue 26: a probe turned about the normal (level) is pressed by the neo-Hookean model
+    # too: auto may switch, an explicit neo-hookean is planned (a full model: no mirror plane)
     turned = plan_of(rotation=TURN_30, Symmetry=False)
-    assert (turned.route, turned.may_switch) == ("linear", False)  # a turned, level face
-    assert "presses aligned, level probes only" in turned.keep_linear
+    assert (turned.route, turned.may_switch, turned.keep_linear) == ("auto", True, None)
+    assert turned.nonlinear_element == "P2" and turned.symmetry.value == (False, False)
+    turned_nh = plan_of(rotation=TURN_30, model="neo-hookean")
+    assert (turned_nh.route, turned_nh.model.value) == ("neo-hookean", "neo-hookean")
+    assert turned_nh.pose.value == "turned +30 deg, tilted 0 deg"
+    # auto where the neo-Hookean model cannot go: linear, with the reason it will say
+    rocked = plan_of(rotation=ROCK_15)
+    assert (rocked.route, rocked.may_switch) == ("contact", False)  # a tilted face
+    assert rocked.keep_linear == ("the neo-Hookean model presses level probes only (this one "
+                                  "is tilted 15 deg; turned about the normal is taken)")
     contact = plan_of(Patch="contact", EdgeRadius=1.0)
     assert contact.route == "contact"
     assert contact.keep_linear == 'FEM.Patch "contact" is solved with the linear model only'
@@ -59,21 +71,48 @@ def test_routes_of_the_model_settings():
     assert (path.route, path.model.value) == ("realtime", "auto")  # fem.reduced past the range
     assert "precomputed neo-Hookean response" in path.model.reason
     assert plan_of(kind="path", Model="linear").model.value == "linear"
-    assert plan_of(kind="path", rotation=TURN_30, Symmetry=False).model.value == "linear"
+    # the precomputed neo-Hookean response (fem/reduced/) slides an aligned probe only
+    turned_path = plan_of(kind="path", rotation=TURN_30, Symmetry=False)
+    assert turned_path.model.value == "linear"
+    assert "slides probes aligned with the block only (this one is turned +30 deg)" in (
+        turned_path.keep_linear)
     assert plan_of(0.0).route == "none"  # no load: the probe rests on the surface, no mesh
 
 
 @pytest.mark.parametrize("keys, model, field", [
     ({"Element": "P1"}, "neo-hookean", "FEM.Element"),
     ({"Patch": "contact", "EdgeRadius": 1.0}, "neo-hookean", "FEM.Patch"),
-    ({"Symmetry": False}, "neo-hookean", "FEM.Model"),  # with TURN_30 below
+    ({"rotation": ROCK_15}, "neo-hookean", "FEM.Model"),  # a tilted face
+    ({"rotation": TURN_30, "kind": "path"}, "neo-hookean", "AcquisitionZone.Rotation"),
     ({}, "hyperelastic", "FEM.Model"),
 ])
 def test_refused_before_any_mesh_naming_the_field(keys, model, field):
-    rotation = TURN_30 if keys == {"Symmetry": False} else None
     with pytest.raises(ph.SceneError) as err:
-        plan_of(rotation=rotation, model=model, **keys)
+        plan_of(model=model, **keys)
     assert err.value.field == field
+    if "rotation" in keys:
+        assert len(str(err.value).splitlines()) == 1
+
+
+def test_validate_prints_the_neo_hookean_plan_of_a_turned_probe(tmp_path):
+    # issue 26: sonofem validate on a turned scene prints the neo-Hookean plan (no refusal)
+    # and its mesh (the aligned mesh twisted: the same axes as the aligned full model)
+    path = tmp_path / "turned.json"
+    path.write_text(json.dumps(small(1.0, TURN_30, Model="neo-hookean")))
+    out = subprocess.run([sys.executable, "-m", "sonofem.cli", "validate", str(path)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "plan       frame, FEM.Model neo-hookean -> neo-hookean" in out.stdout, out.stdout
+    assert ("  pose     turned +30 deg, tilted 0 deg: turned about the normal: the aligned mesh, "
+            "twisted (fem.mesh.turn)") in out.stdout
+    assert "  symmetry full model:" in out.stdout
+    assert "mesh       neo-Hookean model: " in out.stdout
+    path.write_text(json.dumps(small(1.0, TURN_30)))  # auto: may switch
+    out = subprocess.run([sys.executable, "-m", "sonofem.cli", "validate", str(path)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "plan       frame, FEM.Model auto -> auto" in out.stdout, out.stdout
+    assert "mesh       neo-Hookean model if auto switches: " in out.stdout
 
 
 def test_force_sweep_of_the_contact_model_is_refused():

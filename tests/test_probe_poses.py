@@ -152,18 +152,26 @@ def test_validate_prints_the_turned_pose_and_its_axes(tmp_path):
     ([BASE, {"Angle": 35, "Axis": {"x": 1, "y": 0, "z": 0}}], {"Patch": "contact"},
      "35 degrees off world -y; more than the 30 degrees of tilt"),
     ([BASE, {"Angle": 15, "Axis": {"x": 1, "y": 0, "z": 0}}], {"Model": "neo-hookean"},
-     "FEM.Model: FEM.Model 'neo-hookean' presses a probe aligned with the block only"),
+     "FEM.Model: FEM.Model 'neo-hookean' presses a level probe only (turned about the surface "
+     "normal by any angle, not tilted); this pose is tilted 15 deg"),
     ([], {}, "AcquisitionZone.Rotation: is an empty list"),
-    (_turn(30), {"Model": "neo-hookean"}, "FEM.Model: FEM.Model 'neo-hookean' presses a probe "
-     "aligned with the block only"),
 ], ids=["zero-axis", "tilt-31-prescribed", "tilt-35-contact", "tilt-neo-hookean",
-        "empty-list", "turn-neo-hookean"])
+        "empty-list"])
 def test_bad_poses_are_refused_by_validate_naming_the_key(tmp_path, rotation, fem_keys, message):
     path = tmp_path / "scene.json"
     path.write_text(json.dumps(_thesis(rotation, **fem_keys)))
     out = _cli("validate", path)
     assert out.returncode == 2 and message in out.stderr, out.stderr
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_validate_takes_a_turned_neo_hookean_probe(tmp_path):
+    # issue 26: the neo-Hookean model presses a turned (level) probe (tests/test_plan.py)
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(_thesis(_turn(30), Model="neo-hookean")))
+    out = _cli("validate", path)
+    assert out.returncode == 0, out.stderr
+    assert "plan       frame, FEM.Model neo-hookean -> neo-hookean" in out.stdout
 
 
 def test_turned_probe_too_close_to_a_side_is_refused(tmp_path):

@@ -11,7 +11,10 @@ derivatives of ``int psi dx``; P2 displacement (nu < 0.499). The boundary
 conditions are the linear model's (bottom clamped or sliding, symmetry planes,
 frictionless or bonded push) with the push given by the rounded probe face
 (:mod:`fem.mesh.probe_face`). Newton through SNES (:mod:`fem.solvers.newton`) walks the depth
-from 0; every requested depth is a converged load step.
+from 0; every requested depth is a converged load step. A footprint turned about the
+surface normal is pressed on the aligned probe's mesh twisted (:mod:`fem.mesh.turn`): the
+face acts on the world positions of the top dofs, and the result lives on the aligned
+lattice (``point_map``), as the linear model's.
 """
 
 from __future__ import annotations
@@ -221,6 +224,8 @@ class HyperelasticFEM(FEM):
         """Per top y-dof: the face's push and whether it is on the flat part.
 
         Returns ``(depth - gap)`` (mm; -inf where no face is above) and the footprint mask.
+        The gap is the world probe's (turned about the normal: along its own edges) at the
+        dofs' world positions (a turned probe's mesh is twisted, :mod:`fem.mesh.turn`).
         """
         coords = self._top[1][2]
         gap = face_gap_mm(footprint_distance_mm(self.volume.probe, coords), self.edge_radius_mm)
@@ -564,8 +569,11 @@ class HyperelasticFEM(FEM):
             element=self.element,
             timings={**self.volume.timings, **self.timings},
             writer=writer,
-            guard_samples=self.volume.probe.rim_distance_mm(sample_centroids_mm(field))
+            # the lattice is the aligned (reference) mesh's: a turned probe's field is
+            # queried through the twist (point_map), its rim layer is the reference probe's
+            guard_samples=self._reference_probe().rim_distance_mm(sample_centroids_mm(field))
             > RIM_LAYER_MM,
+            point_map=getattr(self.volume, "point_map", None),
             solver=self.newton.factor_solver,
             krylov_iterations=self.newton.krylov_iterations,
         )

@@ -12,7 +12,10 @@ uses the face as a unilateral (Signorini) active set: a point outside the footpr
 pushed once it penetrates the face and released when the face would pull it (the
 surface around a probe sinks, so fewer points touch than :func:`prescribed_depth_mm`
 says). The indentation profile is then continuous with a continuous slope at the
-contact edge as long as ``d <= R``.
+contact edge as long as ``d <= R``. The footprint may be turned about the surface normal
+(``Probe.turn_deg``): ``s`` is measured along its own edges, on the world positions of
+the twisted mesh's top points (:mod:`fem.mesh.turn`); a tilted face is
+:func:`penetration_mm`'s (the contact model's).
 
 Pure NumPy; no dolfinx.
 """
@@ -36,11 +39,15 @@ profile stays smooth (see the module docstring) over the whole thesis range.
 
 
 def footprint_distance_mm(probe: Probe, points_mm) -> np.ndarray:
-    """(N,) horizontal distance (mm) of (N, 3) points from the footprint rectangle (0 inside)."""
-    p = np.asarray(points_mm, float).reshape(-1, 3)
-    c = np.asarray(probe.centre_mm, float)
-    half = probe.half_extents_mm()
-    over = np.maximum(np.abs(p[:, [0, 2]] - c[[0, 2]]) - half[[0, 2]], 0.0)
+    """(N,) horizontal distance (mm) of (N, 3) points from the footprint rectangle (0 inside).
+
+    Measured along the footprint's own lateral and elevation edges
+    (:meth:`fem.mesh.probe.Probe.local_mm`), so a footprint turned about the surface normal
+    is the turned rectangle (for an aligned one the offsets are the world x and z offsets,
+    bit for bit: the edge directions are unit world axes).
+    """
+    half = np.array([probe.width_mm / 2, probe.elevation_mm / 2])
+    over = np.maximum(np.abs(probe.local_mm(points_mm)) - half, 0.0)
     return np.hypot(over[:, 0], over[:, 1])
 
 
