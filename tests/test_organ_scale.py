@@ -3,9 +3,11 @@
 Expected values: the example's tensor mesh (its node axes, fem.mesh.axes.build_axes):
 67 x 33 x 68 nodes, 3 x 133 x 65 x 135 = 3,501,225 P2 dofs (regenerate: ``sonofem
 validate examples/organ_scale.json``, the ``solver`` line); MUMPS is predicted far beyond
-this machine (145 GB) so ``auto`` takes CG + GAMG for both the linear model and the
+this machine (145 GB) so ``auto`` takes CG + BoomerAMG for both the linear model and the
 neo-Hookean tangent. The full runs are benchmarks (docs/organ-scale.md).
 """
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -42,30 +44,35 @@ GB = 1e9
 
 
 def test_organ_scene_plans_the_iterative_solvers(capsys, monkeypatch):
-    # this machine's 24.7 GB available (when the organ frame was measured: 19.5 GB peak with
-    # GAMG, predicted 3,501,225 x 5.8 kB + 2 x 0.15 GB = 20.6 GB <= 0.85 x 24.7 GB)
+    # this machine's 24.7 GB available: MUMPS predicted ~145 GB, BoomerAMG (auto's iterative
+    # solver) 3,501,225 x 3.6 kB + 0.15 GB (one rank) = 12.8 GB <= 0.85 x 24.7 GB
+    # (fem.solvers.memory.ITERATIVE_BYTES_PER_DOF, docs/organ-scale.md)
     monkeypatch.setattr(memory, "available_bytes", lambda: 24.7 * GB)
     scene = ph.load_scene(ORGAN)
     plan = make_plan(scene)
-    assert plan.solver.value.startswith("cg-gamg")
-    assert "3,501,225 P2 dofs" in plan.solver.reason and "iterative cg-gamg" in plan.solver.reason
+    assert plan.solver.value.startswith("cg-hypre")
+    assert "3,501,225 P2 dofs" in plan.solver.reason
+    assert "iterative cg-hypre (predicted 12.8 GB)" in plan.solver.reason
     neo = make_plan(scene, model="neo-hookean")
-    assert "cg-gamg" in neo.solver.reason  # Newton-Krylov: the tangent is not factorised
+    assert "cg-hypre" in neo.solver.reason  # Newton-Krylov: the tangent is not factorised
     assert cli.main(["validate", str(ORGAN)]) == 0
     out = capsys.readouterr().out
     assert "scene is valid" in out and "neo-Hookean model if auto switches: 3,501,225" in out
 
 
-def test_organ_scene_takes_boomeramg_where_only_its_memory_fits(monkeypatch):
-    # a 16 GB node: GAMG's 20.6 GB > 0.85 x 16 GB, BoomerAMG's 3,501,225 x 3.6 kB + 0.15 GB
-    # = 12.8 GB fits (fem.solvers.memory.ITERATIVE_BYTES_PER_DOF, docs/organ-scale.md)
+def test_organ_scene_is_refused_where_the_iterative_memory_does_not_fit(monkeypatch):
+    # a 16 GB node: BoomerAMG's 12.8 GB <= 0.85 x 16 GB fits
     monkeypatch.setattr(memory, "available_bytes", lambda: 16 * GB)
-    plan = make_plan(ph.load_scene(ORGAN))
-    assert plan.solver.value.startswith("cg-hypre")
-    assert "cg-gamg predicted 20.5 GB > 0.85 x 16.0 GB available" in plan.solver.reason
-    assert "iterative cg-hypre (predicted 12.8 GB)" in plan.solver.reason
-    # an 8 GB node: neither fits; refused before the mesh with the nodes it would need
+    assert make_plan(ph.load_scene(ORGAN)).solver.value.startswith("cg-hypre")
+    # GAMG asked for explicitly: 3,501,225 x 5.8 kB + 0.15 GB = 20.5 GB > 0.85 x 16 GB
+    gamg = ph.load_scene(ORGAN)
+    gamg = replace(gamg, fem=replace(gamg.fem, solver="cg-gamg"))
+    with pytest.raises(ph.SceneError, match="FEM.Solver") as err:
+        make_plan(gamg)
+    assert "20.5 GB with solver cg-gamg" in str(err.value)
+    # an 8 GB node: 12.8 GB > 0.85 x 8 GB = 6.8 GB; refused before the mesh with the nodes
+    # it would need: ceil(12.8 / 6.8) = 2
     monkeypatch.setattr(memory, "available_bytes", lambda: 8 * GB)
     with pytest.raises(ph.SceneError, match="FEM.Solver") as err:
         make_plan(ph.load_scene(ORGAN))
-    assert "needs about 4 nodes like this one" in str(err.value)
+    assert "needs about 2 nodes like this one" in str(err.value)

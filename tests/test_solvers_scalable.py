@@ -190,4 +190,4 @@ def test_auto_takes_boomeramg_for_nearly_incompressible_p2(monkeypatch):
                        + memory.predicted_bytes(dofs, "P2", "cg-hypre") / memory.ITERATIVE_FRACTION)
     monkeypatch.setattr(memory, "available_bytes", lambda: available)
     assert fem_plan.make_plan(stiff).solver.value == "cg-hypre"
-    assert fem_plan.make_plan(scene()).solver.value == memory.ITERATIVE[0] == "cg-gamg"
+    assert fem_plan.make_plan(scene()).solver.value == memory.ITERATIVE[0] == "cg-hypre"

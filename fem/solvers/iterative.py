@@ -28,7 +28,10 @@ solves that were converging."""
 AMG = {
     "cg-hypre": {
         "pc_type": "hypre", "pc_hypre_type": "boomeramg",
-        "pc_hypre_boomeramg_strong_threshold": 0.5,  # 3D elasticity (hypre's advice 0.5-0.7)
+        # 3D elasticity (hypre's advice 0.5-0.7); the organ scene (nu 0.49, 40x contrast,
+        # a graded tensor mesh) at 225k dofs: 0.5 195 CG iterations and 48 s CPU per rank,
+        # 0.7 85 and 22 s, 0.8 100, 0.9 107 (docs/organ-scale.md, "Tuning the multigrid")
+        "pc_hypre_boomeramg_strong_threshold": 0.7,
         "pc_hypre_boomeramg_coarsen_type": "HMIS",
         "pc_hypre_boomeramg_interp_type": "ext+i",
         "pc_hypre_boomeramg_P_max": 4,

@@ -27,9 +27,12 @@ from phantoms.errors import SceneError
 
 DIRECT = ("mumps",)
 """The direct solvers of ``FEM.Solver``."""
-ITERATIVE = ("cg-gamg", "cg-hypre")
+ITERATIVE = ("cg-hypre", "cg-gamg")
 """The iterative solvers of ``FEM.Solver`` (conjugate gradients with algebraic multigrid);
-the first is ``auto``'s (docs/bench-fem.md, "Scalable solvers")."""
+the first is ``auto``'s: BoomerAMG (strong threshold 0.7) took 79-99 CG iterations on the
+organ scene from 114k to 915k dofs where GAMG took 450-1538, half GAMG's CPU time or less
+and a quarter less memory; on the thesis scene (110k dofs) 88 against 267 iterations
+(docs/organ-scale.md, "Tuning the multigrid")."""
 AUTO = "auto"
 
 DIRECT_BYTES_AT_27K = 242e6
@@ -150,7 +153,7 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
 
     ``auto`` keeps the direct solver while its predicted memory is at most
     :data:`DIRECT_FRACTION` of the available memory (and ``direct_ok``), else takes the
-    first of :data:`ITERATIVE` (GAMG), or BoomerAMG where only its smaller memory fits.
+    first of :data:`ITERATIVE` (BoomerAMG: the fewest iterations and the least memory).
     A solver predicted above :data:`MEMORY_FRACTION` of it (:data:`ITERATIVE_FRACTION` for
     the iterative ones) is refused, naming the figures and how many ranks (nodes) it
     would need.
@@ -201,14 +204,6 @@ def choose_solver(dofs: int, element: str, requested: str = AUTO, *, ranks: int 
     name = (iterative or ITERATIVE[0]) if requested == AUTO else requested
     need = predicted_bytes(dofs, element, name, ranks)
     fraction = ITERATIVE_FRACTION if name in ITERATIVE else MEMORY_FRACTION
-    if requested == AUTO and iterative is None and need > fraction * budget:
-        # GAMG (faster on the organ scene) does not fit: BoomerAMG needs less memory
-        lean = predicted_bytes(dofs, element, ITERATIVE[1], ranks)
-        if lean <= fraction * budget:
-            return Decision(ITERATIVE[1], f"auto: {dofs:,} {element} dofs, {name} predicted "
-                            f"{need * gb:.1f} GB > {fraction:g} x {where}: iterative "
-                            f"{ITERATIVE[1]} (predicted {lean * gb:.1f} GB)", lean * gb,
-                            budget * gb)
     if need > fraction * budget:
         per_rank = need / ranks
         nodes_needed = max(math.ceil(need / (fraction * per_node)), nodes + 1)
