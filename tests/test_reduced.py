@@ -308,3 +308,81 @@ def test_cli_path_of_centres_is_refused_for_the_reduced_response(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "lateral offsets" in res.stderr and "--path" in res.stderr
     assert not (tmp_path / "out").exists()
+
+
+def _rss_bytes(key="VmRSS"):
+    from pathlib import Path
+
+    status = Path("/proc/self/status")
+    if not status.is_file():
+        pytest.skip("no /proc/self/status")
+    for line in status.read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) * 1024
+    pytest.skip(f"no {key} in /proc/self/status")
+
+
+def test_free_memory_returns_a_fragmented_heap_to_the_os():
+    # what a released model leaves (issue 26): freed C-heap blocks that the allocator keeps
+    # as free pages because live blocks sit between them: 10,000 blocks of 20 kB (200 MB,
+    # resident), each followed by a small live block, then the big ones freed. glibc keeps
+    # them after free() (measured: RSS +201 MB); free_memory() hands back all but 25 MB
+    import ctypes
+
+    from fem.reduced import train as training
+
+    if training._malloc_trim() is None:
+        pytest.skip("no malloc_trim in this C library")
+    libc = ctypes.CDLL(None)
+    libc.malloc.restype = ctypes.c_void_p
+    libc.malloc.argtypes = [ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    libc.memset.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t]
+    size, count = 20_000, 10_000
+    training.free_memory()
+    start = _rss_bytes()
+    big, pins = [], []
+    for _ in range(count):
+        p = libc.malloc(size)
+        libc.memset(p, 1, size)
+        big.append(p)
+        pins.append(libc.malloc(64))
+    try:
+        assert _rss_bytes() - start >= 0.9 * size * count  # resident
+        for p in big:
+            libc.free(p)
+        training.free_memory()
+        left = _rss_bytes() - start
+    finally:
+        for p in pins:
+            libc.free(p)
+    assert left <= 60e6, f"{left / 1e6:.0f} MB of the 200 MB freed still resident"
+
+
+def test_training_estimate_bounds_its_measured_peak(tmp_path):
+    # the printed peak memory of train() against the peak resident memory (VmHWM) of a fresh
+    # process training this module's response (3 slides, validation: 2 more paths). Measured
+    # 2026-12-22 (Debian 12, dolfinx 0.5.2): 272 MB estimated, 243 MB peak (imports about
+    # 100 MB, numba and the snapshot kernels 96 MB, the models a few MB here); the estimate
+    # before issue 26's fix counted only the arrays and 4 kB a dof: 17 MB
+    import re
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    _rss_bytes("VmHWM")  # skips without /proc
+    script = (
+        "import phantoms as ph\n"
+        "from fem.reduced.train import train\n"
+        "from tests.test_auto_model import small\n"
+        "lines = []\n"
+        f"train(ph.parse_scene(small(1.0)), {SLIDES_MM!r}, {MAX_DEPTH_MM!r}, depth_step_mm=0.25,"
+        " spacing_mm=0.25, validate=True, progress=lines.append)\n"
+        "print(*[t for t in lines if 'estimated' in t])\n"
+        "print([t for t in open('/proc/self/status') if t.startswith('VmHWM:')][0])\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout
+    estimated = float(re.search(r"(\d+) MB peak memory", out).group(1)) * 1e6
+    measured = int(re.search(r"VmHWM:\s+(\d+) kB", out).group(1)) * 1024
+    assert 0.9 * measured <= estimated <= 1.5 * measured, (estimated, measured)

@@ -17,6 +17,9 @@ refused above a budget; then one progress line per path.
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import gc
 import hashlib
 import json
 import sys
@@ -39,6 +42,35 @@ DEFAULT_BUDGET = {"seconds": 600.0, "bytes": 1 << 30}
 
 VALIDATION_POINTS = 20000
 """Random points of the lattice box where validation paths are compared."""
+
+KERNEL_BYTES = 100e6
+"""Resident memory of numba and the compiled snapshot kernels (:mod:`fem.reduced.kernel`),
+loaded by the first validation path: 96 MB measured (RSS before and after the first
+``blend`` call in a fresh process after the imports, thesis scene, 2026-12-22)."""
+
+
+@functools.cache
+def _malloc_trim():
+    try:
+        return ctypes.CDLL(None).malloc_trim  # glibc (and musl's no-op); absent on macOS
+    except (OSError, AttributeError):
+        return None
+
+
+def free_memory() -> None:
+    """Collect garbage and hand the freed heap back to the OS (glibc ``malloc_trim``).
+
+    A released model's MUMPS factor and matrix go back to the C heap, which keeps them
+    as free pages (a few tens of MB of it in use): without this each path's solve grew
+    the process on top of the last one's leftovers. Thesis scene, ``balanced``: 640 MB
+    resident after the first path's linear solve, 1,074 MB at the last validation path;
+    with the heap returned after each model the process is back at 120 MB plus the
+    snapshots between models and peaks at 739 MB (docs/bench-realtime.md, issue 26).
+    """
+    gc.collect()
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
 
 
 def _code_sha256() -> str:
@@ -149,23 +181,67 @@ def _sample(deformation, points, centre) -> np.ndarray:
     return deformation.displacement_at(world)
 
 
-def _path(scene_i, depths, comm):
-    """Neo-Hookean deformations at ``depths`` (> 0) and the linear 1 mm one, at one pose."""
+def _path(scene_i, depths, comm, linear=True):
+    """Neo-Hookean deformations at ``depths`` (> 0) and the linear 1 mm one, at one pose.
+
+    ``linear=False``: no linear solve (its deformation is None; the validation paths).
+    Each model's matrices and factor are released and the heap returned to the OS
+    (:func:`free_memory`) before the next model is built, so the process's peak is one
+    model's, not the sum of the paths'.
+    """
     from fem.linear.build import build
     from fem.models import build_hyperelastic
 
-    linear = build(scene_i, comm=comm)
-    try:
-        unit = linear.solve(1.0)
-    finally:
-        linear.release()
+    unit = None
+    if linear:
+        model = build(scene_i, comm=comm)
+        try:
+            unit = model.solve(1.0)
+        finally:
+            model.release()
+            del model
+            free_memory()
     hyper = build_hyperelastic(scene_i, float(max(depths)), comm=comm)
     dofs = hyper.dofs
     try:
         nonlinear = hyper.solve_path(list(depths))
     finally:
         hyper.release()
+        del hyper
+        free_memory()
     return unit, nonlinear, dofs
+
+
+def model_bytes(scene: Scene, offsets, max_depth_mm: float, *, linear=True,
+                ranks: int = 1) -> int:
+    """Predicted peak (bytes, over the ranks) of the largest model a path builds at ``offsets``.
+
+    The linear model of the scene's preset (1 mm solve, when ``linear``) and the neo-Hookean
+    model of :func:`fem.models.build_hyperelastic`, each at its own mesh's dofs counted
+    without a mesh (:func:`fem.plan.linear_dofs`, :func:`fem.models.hyperelastic_mesh`),
+    by :func:`fem.solvers.memory.predicted_bytes` (imports, mesh and solver). One model is
+    alive at a time (:func:`_path`).
+    """
+    from fem import plan, presets
+    from fem.models import hyperelastic_mesh
+    from fem.solvers import memory
+
+    lat = _lateral_axis(scene)
+    c0 = np.asarray(scene.zone.position_mm, float)[[0, 2]]
+    peak = 0.0
+    for s in offsets:
+        c = c0.copy()
+        c[0 if lat == 0 else 1] += float(s)
+        sc = scene_at(scene, (float(c[0]), float(c[1])))
+        if linear:
+            r = presets.resolve(sc.fem)
+            solver = plan.linear_solver(sc, r, ranks=ranks).solver
+            peak = max(peak, memory.predicted_bytes(plan.linear_dofs(sc, r), r.element, solver,
+                                                    ranks))
+        m = hyperelastic_mesh(sc, float(max_depth_mm))
+        solver = plan.tangent_solver(m["dofs"], m["element"], m["resolved"].solver, ranks).solver
+        peak = max(peak, memory.predicted_bytes(m["dofs"], m["element"], solver, ranks))
+    return int(peak)
 
 
 def _switch_depth(scene: Scene, unit, max_depth_mm: float) -> float:
@@ -204,12 +280,24 @@ def description(scene: Scene, slides, depths, spacing_mm, validate: bool) -> dic
 
 
 def estimate(scene: Scene, slides, depths, spacing_mm, margin_mm, validate=True, *,
-             dofs: int, seconds_per_path: float, mirrored: int = 0) -> dict:
+             dofs: int, seconds_per_path: float, mirrored: int = 0,
+             training_model_bytes: float | None = None,
+             validation_model_bytes: float | None = None, ranks: int = 1) -> dict:
     """Expected cost of :func:`train`: seconds, peak bytes, disk bytes, paths, lattice.
 
     ``seconds_per_path``: the first training path's measured time (the costliest kind:
     off the mirror plane), so the estimate follows the machine's load. ``mirrored``:
     slides taken as mirror images (no path; as many validation paths fewer, about).
+    ``training_model_bytes`` / ``validation_model_bytes``: the largest model's predicted
+    peak over the training / validation paths (:func:`model_bytes`; default: the old
+    rough ``4000 x dofs`` and no imports).
+
+    The peak is the larger of the two phases (one model alive at a time, its heap
+    returned before the next, :func:`_path`): training, the largest model plus the
+    snapshot arrays and one float64 lattice sample; validation, the largest neo-Hookean
+    model plus the arrays and :data:`KERNEL_BYTES` (numba and the snapshot kernels, which
+    the validation loads), per rank for everything but the models (every rank holds the
+    arrays).
     """
     origin, step, shape = lattice_box(scene, depths[-1], margin_mm, spacing_mm)
     n = int(np.prod(shape))
@@ -219,7 +307,13 @@ def estimate(scene: Scene, slides, depths, spacing_mm, margin_mm, validate=True,
     snap = n * 3 * 4
     disk = snap * (len(slides) * len(depths) + len(slides))
     seconds = paths * float(seconds_per_path)
-    peak = disk + 3 * n * 8 * 2 + 4000 * dofs  # arrays, one float64 sample, one model
+    fallback = 4000 * dofs
+    arrays = ranks * (disk + 3 * n * 8 * 2)  # the stored arrays and one float64 sample
+    train_peak = (fallback if training_model_bytes is None else training_model_bytes) + arrays
+    peak = train_peak
+    if validate and len(slides) > 1:
+        val = fallback if validation_model_bytes is None else validation_model_bytes
+        peak = max(peak, val + arrays + ranks * KERNEL_BYTES)
     return {"seconds": seconds, "peak_bytes": int(peak), "disk_bytes": int(disk),
             "paths": paths, "lattice": tuple(int(v) for v in shape), "dofs": dofs}
 
@@ -296,8 +390,17 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
     probe_box = lattice_points(*lattice_box(scene, depths[-1], [depths[-1]] * 3, 4 * h))
     umax = np.nanmax(np.abs(_sample(path_f[-1], probe_box, centre(slides[first]))), axis=0)
     margin = 1.2 * umax + 2 * h
+    solved = [s for i, s in enumerate(slides) if i not in source]
+    mids = 0.5 * (slides[1:] + slides[:-1])
+    if source:
+        mids = _one_side(mids)
     est = estimate(scene, slides, depths, spacing_mm, margin, validate, dofs=dofs,
-                   seconds_per_path=t_first, mirrored=len(source))
+                   seconds_per_path=t_first, mirrored=len(source),
+                   training_model_bytes=model_bytes(scene, solved, depths[-1], ranks=comm.size),
+                   validation_model_bytes=model_bytes(scene, mids, depths[-1], linear=False,
+                                                      ranks=comm.size)
+                   if validate and len(mids) else 0,
+                   ranks=comm.size)
     budget = {**DEFAULT_BUDGET, **(budget or {})}
     if source:
         say(f"reduced response: the scene is mirror-symmetric about the probe's lateral plane: "
@@ -336,6 +439,7 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
             continue
         if i == first:
             unit, path = unit_f, path_f
+            unit_f = path_f = None
             t0 -= t_first
         else:
             unit, path, _ = _path(scene_at(scene, c), depths[1:], comm)
@@ -345,6 +449,7 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
         for j, d in enumerate(path, start=1):
             nonlinear[..., i * D + j, :] = _sample(d, points, c).reshape(*shape, 3)
             force[i, j] = d.reaction_force_n
+        unit = path = None  # the path's models go before the next one's are built
         say(f"reduced response: training path {i + 1}/{S} (slide {s:+.3g} mm): "
             f"{time.perf_counter() - t0:.1f} s")
     with np.errstate(invalid="ignore"):
@@ -370,6 +475,12 @@ def train(scene: Scene, slides_mm, max_depth_mm: float, *, depth_step_mm=0.5,
     return response
 
 
+def _one_side(mids) -> np.ndarray:
+    """The midpoints to validate on a mirrored response: ``+m`` dropped when ``-m`` is there."""
+    mids = np.asarray(mids, float)
+    return np.array([m for m in mids if m <= 1e-9 or not np.any(np.abs(mids + m) <= 1e-9)])
+
+
 def validation_poses(response: ReducedResponse):
     """(slides, depths) of the validation paths: midpoints of the training grid, mm."""
     s, d = response.slides_mm, response.depths_mm
@@ -393,12 +504,12 @@ def validation_errors(scene: Scene, response: ReducedResponse, *, comm=MPI.COMM_
     pts = lo + (hi - lo) * rng.random((VALIDATION_POINTS, 3))
     mids, depths = validation_poses(response)
     if one_side:
-        mids = np.array([m for m in mids if m <= 1e-9 or not np.any(np.abs(mids + m) <= 1e-9)])
+        mids = _one_side(mids)
     err_u = err_f = 0.0
     for k, s in enumerate(mids):
         t0 = time.perf_counter()
         c = response.centre_of(s)
-        _, path, _ = _path(scene_at(scene, c), depths, comm)
+        _, path, _ = _path(scene_at(scene, c), depths, comm, linear=False)  # no linear frame
         for d, full in zip(depths, path, strict=True):
             if d < float(np.interp(s, response.slides_mm, response.switch_depth_mm)):
                 continue  # auto's linear frames: not the reduced neo-Hookean part
@@ -408,6 +519,7 @@ def validation_errors(scene: Scene, response: ReducedResponse, *, comm=MPI.COMM_
             ok = np.isfinite(u_full).all(1) & np.isfinite(u_red).all(1)
             err_u = max(err_u, float(np.abs(u_red[ok] - u_full[ok]).max()))
             err_f = max(err_f, abs(red.reaction_force_n / full.reaction_force_n - 1.0))
+        path = full = None
         if say is not None:
             say(f"reduced response: validation path {k + 1}/{len(mids)} (slide {s:+.3g} mm): "
                 f"{time.perf_counter() - t0:.1f} s, max error so far {1e3 * err_u:.1f} um, "
