@@ -1,6 +1,6 @@
 """Issue 28: the organ-scale scene under MPI: iterations, time and memory per dof, scaling.
 
-Two entry points:
+Three entry points:
 
 ``python benchmarks/bench_scaling.py case SCENE [--resolution R] [--solver S] [--depth D]``
     One linear solve of ``SCENE`` (run it under ``mpirun -n N``): every rank builds its slab
@@ -15,6 +15,11 @@ Two entry points:
     size, time and memory per dof, direct vs iterative, strong and weak scaling 1 -> 2 ranks,
     the extrapolation to 64 ranks, and the accuracy (iterative vs direct, convergence of
     force and displacement under refinement). Results are also written as JSON (``--json``).
+
+``python benchmarks/bench_scaling.py tune [--resolution 32] [--ladder 64,32,16,4] ...``
+    The preconditioner variants of :data:`VARIANTS` (GAMG and BoomerAMG settings) on one
+    mesh, then the chosen variant against mesh size: docs/organ-scale.md, "Tuning the
+    multigrid".
 
 The resolutions are ``FEM.Resolution`` factors on the scene's preset (``accurate``:
 ``h_min`` 0.0625 mm x R at the footprint's edges).
@@ -147,17 +152,20 @@ _DONE = {}
 """(resolution, solver, ranks, depth) -> result already in the ``--json`` file (not re-run)."""
 
 
-def launch(scene, resolution, solver, ranks, depth_mm=5.0, log=None) -> dict:
+def launch(scene, resolution, solver, ranks, depth_mm=5.0, log=None, options=None) -> dict:
     """Run one case under ``mpirun -n ranks`` (1: plain python) and return its result.
 
     A case already recorded in the ``--json`` file is taken from it (a run resumes).
+    ``options``: extra PETSc options of the solve (a dict, no prefix).
     """
-    key = (float(resolution), solver, int(ranks), float(depth_mm))
+    key = (float(resolution), solver, int(ranks), float(depth_mm),
+           json.dumps(options or {}, sort_keys=True))
     if key in _DONE:
         return _DONE[key]
     python = sys.executable
     cmd = [python, str(Path(__file__).resolve()), "case", str(scene), "--resolution",
-           str(resolution), "--solver", solver, "--depth", str(depth_mm)]
+           str(resolution), "--solver", solver, "--depth", str(depth_mm),
+           "--options", json.dumps(options or {})]
     if ranks > 1:
         cmd = ["mpirun", "-n", str(ranks), *cmd]
     start = time.perf_counter()
@@ -356,13 +364,77 @@ def convergence_table(results) -> str:
                    "u_y mm at the 5 points", "max |u - u_finest| um"], rows)
 
 
-def main_tables(args) -> int:
-    if args.json and Path(args.json).exists():
-        for line in Path(args.json).read_text().splitlines():
+def _key(r) -> tuple:
+    """The ``_DONE`` key of a recorded result."""
+    return (float(r["resolution"]), r["solver"], int(r["ranks"]), float(r["depth_mm"]),
+            json.dumps(r.get("options") or {}, sort_keys=True))
+
+
+VARIANTS = {
+    "gamg": ("cg-gamg", {}),
+    "gamg, 4 smoothing steps": ("cg-gamg", {"mg_levels_ksp_max_it": 4}),
+    "gamg, square graph off": ("cg-gamg", {"pc_gamg_square_graph": 0}),
+    "boomeramg 0.5": ("cg-hypre", {"pc_hypre_boomeramg_strong_threshold": 0.5}),
+    "boomeramg 0.7": ("cg-hypre", {"pc_hypre_boomeramg_strong_threshold": 0.7}),
+    "boomeramg 0.8": ("cg-hypre", {"pc_hypre_boomeramg_strong_threshold": 0.8}),
+    "boomeramg 0.9": ("cg-hypre", {"pc_hypre_boomeramg_strong_threshold": 0.9}),
+    "boomeramg 0.7, agg_nl 0": ("cg-hypre", {"pc_hypre_boomeramg_strong_threshold": 0.7,
+                                             "pc_hypre_boomeramg_agg_nl": 0}),
+    "boomeramg 0.7, P_max 2": ("cg-hypre", {"pc_hypre_boomeramg_strong_threshold": 0.7,
+                                            "pc_hypre_boomeramg_P_max": 2}),
+}
+"""``tune``'s preconditioner variants: name -> (FEM.Solver, PETSc options over its AMG)."""
+
+
+def tune_table(results) -> str:
+    """One row per variant: iterations, times, CPU per rank (the load-free measure), memory."""
+    rows = []
+    for name, r in results:
+        if "failed" in r:
+            rows.append([name, "-", "-", "-", "-", "-", "-", r["failed"][:60]])
+            continue
+        rows.append([name, f"{r['dofs']:,}", _fmt(r["iterations"], "d"), f"{r['setup_s']:.1f}",
+                     f"{r['solve_s']:.1f}", " / ".join(f"{c:.0f}" for c in r["cpu_s"]),
+                     " / ".join(f"{g:.2f}" for g in r["peak_gib"]), f"{r['load']:.1f}"])
+    return _table(["variant", "dofs", "CG iterations", "set-up s", "solve s",
+                   "CPU s per rank (whole case)", "peak GiB per rank", "load"], rows)
+
+
+def main_tune(args) -> int:
+    """The preconditioner variants of :data:`VARIANTS` on one mesh, then the chosen one's ladder."""
+    _resume(args.json)
+    log = open(args.json, "a") if args.json else None  # noqa: SIM115 - closed below
+    scene = Path(args.scene)
+    names = list(VARIANTS) if args.variants == "all" else args.variants.split(";")
+    print(f"scene {scene}, FEM.Resolution {args.resolution}, {args.ranks} ranks, depth "
+          f"{args.depth} mm, load {os.getloadavg()[0]:.1f}")
+    results = [(n, launch(scene, args.resolution, VARIANTS[n][0], args.ranks, args.depth, log,
+                          VARIANTS[n][1])) for n in names]
+    print("\n## Preconditioner variants, one mesh\n")
+    print(tune_table(results))
+    if args.ladder:
+        solver, options = VARIANTS[args.ladder_variant]
+        ladder = [(f"{args.ladder_variant} at {x:g}",
+                   launch(scene, x, solver, args.ranks, args.depth, log, options))
+                  for x in (float(v) for v in args.ladder.split(","))]
+        print(f"\n## {args.ladder_variant} against mesh size\n")
+        print(tune_table(ladder))
+    if log:
+        log.close()
+    return 0
+
+
+def _resume(path) -> None:
+    """Take the results already in the ``--json`` file (they are not run again)."""
+    if path and Path(path).exists():
+        for line in Path(path).read_text().splitlines():
             r = json.loads(line)
             if "failed" not in r:
-                _DONE[(float(r["resolution"]), r["solver"], int(r["ranks"]),
-                       float(r["depth_mm"]))] = r
+                _DONE[_key(r)] = r
+
+
+def main_tables(args) -> int:
+    _resume(args.json)
     log = open(args.json, "a") if args.json else None  # noqa: SIM115 - closed below
     scene, solver = Path(args.scene), args.solver
     print(f"scene {scene}, solver {solver}, depth {args.depth} mm, load {os.getloadavg()[0]:.1f}")
@@ -402,14 +474,14 @@ def main(argv=None) -> int:
     case = sub.add_parser("case", help="one solve (run under mpirun)")
     case.add_argument("scene")
     case.add_argument("--resolution", type=float, default=1.0)
-    case.add_argument("--solver", default="cg-gamg")
+    case.add_argument("--solver", default="cg-hypre")
     case.add_argument("--depth", type=float, default=5.0)
     case.add_argument("--options", default="{}", help="extra PETSc options, a JSON object")
     case.add_argument("--progress", type=int, default=0, metavar="N",
                       help="print the residual and peak memory every N iterations (stderr)")
     tables = sub.add_parser("tables", help="run the cases one at a time, print the tables")
     tables.add_argument("--scene", default=str(SCENE))
-    tables.add_argument("--solver", default="cg-gamg")
+    tables.add_argument("--solver", default="cg-hypre")
     tables.add_argument("--ranks", type=int, default=2)
     tables.add_argument("--resolutions", default="64,32,16",
                         help="FEM.Resolution of the refinement ladder, coarse to fine")
@@ -420,7 +492,18 @@ def main(argv=None) -> int:
     tables.add_argument("--depth", type=float, default=5.0)
     tables.add_argument("--target-dofs", type=int, default=100_000_000)
     tables.add_argument("--json", help="append every result as one JSON line to this file")
+    tune = sub.add_parser("tune", help="compare the AMG variants (VARIANTS) on one mesh")
+    tune.add_argument("--scene", default=str(SCENE))
+    tune.add_argument("--resolution", type=float, default=32.0)
+    tune.add_argument("--ranks", type=int, default=2)
+    tune.add_argument("--depth", type=float, default=5.0)
+    tune.add_argument("--variants", default="all", help="names of VARIANTS, ';'-separated")
+    tune.add_argument("--ladder", default="", help="FEM.Resolution values for the chosen variant")
+    tune.add_argument("--ladder-variant", default="boomeramg 0.7")
+    tune.add_argument("--json", help="append every result as one JSON line to this file")
     args = parser.parse_args(argv)
+    if args.command == "tune":
+        return main_tune(args)
     if args.command == "case":
         if args.progress:
             os.environ["SONOFEM_BENCH_PROGRESS"] = str(args.progress)
