@@ -17,7 +17,7 @@ P2 with ``nu >= 0.499``) or its load path stops short of the depth, ``auto`` kee
 solution and, when that is out of its range, says so in one stderr line naming why (the
 frame's ``fem_model`` is ``linear``). An explicit ``"neo-hookean"`` is refused for such
 scenes instead. The precomputed neo-Hookean response of ``sweep --path`` (fem/reduced/)
-slides an aligned probe only (:func:`linear_only`).
+slides an aligned probe only (:func:`fem.plan.linear_only` of kind ``path``).
 """
 
 from __future__ import annotations
@@ -34,8 +34,7 @@ from fem.mesh.contact_band import ROUNDED_FACE_PRESETS, contact_axes
 from fem.mesh.probe import Probe
 from fem.mesh.probe_face import contact_margin_mm, edge_radius_mm
 from fem.mesh.volume import Volume
-from fem.plan import linear_only as plan_linear_only
-from fem.plan import nonlinear_element, requested_model, tangent_solver
+from fem.plan import nonlinear_element, tangent_solver
 from fem.solvers.iterative import tangent_name as iterative_name
 from fem.solvers.limits import check_direct_size, tensor_mesh_dofs
 from phantoms.scene import AUTO_MAX_COMPRESSION as SCENE_AUTO_MAX_COMPRESSION
@@ -158,18 +157,3 @@ def linear_out_of_range(deformation) -> tuple[bool, float]:
     """
     compression = 1.0 - float(deformation.min_jacobian)
     return compression > AUTO_MAX_COMPRESSION, compression
-
-
-def resolve_model(scene: Scene, model=None) -> str:
-    """``FEM.Model`` checked: :func:`fem.plan.requested_model` (kept for fem/reduced/)."""
-    return requested_model(scene, model)
-
-
-def linear_only(scene: Scene, model=None) -> str | None:
-    """Why the precomputed neo-Hookean response (``sweep --path``) cannot slide this probe.
-
-    None when it can: :func:`fem.plan.linear_only` of kind ``path`` (fem/reduced/ slides an
-    aligned probe only; a single frame's rule, which takes a turned probe too, is
-    ``fem.plan.linear_only(scene)``).
-    """
-    return plan_linear_only(scene, kind="path")

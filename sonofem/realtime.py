@@ -299,7 +299,7 @@ def auto_response(scene: Scene, positions_mm, *, max_depth_mm: float, cache_dir=
                   use_cache: bool = True, progress=None, **train):
     """The response real-time frames use, by the full frame's ``FEM.Model`` rule.
 
-    ``linear``, a pose the neo-Hookean model cannot press (:func:`fem.models.linear_only`),
+    ``linear``, a pose the neo-Hookean model cannot press (:func:`fem.plan.linear_only`),
     or ``auto`` whose linear solution at ``max_depth_mm`` stays in its range
     (:func:`fem.models.linear_out_of_range`): the exact condensed linear response
     (:func:`probe_response`). Otherwise the precomputed neo-Hookean response over the

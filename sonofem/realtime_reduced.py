@@ -178,17 +178,18 @@ def wants_nonlinear(scene: Scene, max_depth_mm: float) -> bool:
     """Whether the full frame's ``FEM.Model`` rule makes frames to ``max_depth_mm`` neo-Hookean.
 
     ``neo-hookean``: yes; ``linear`` or a pose the neo-Hookean model cannot press
-    (:func:`fem.models.linear_only`): no; ``auto``: when the linear solution at the scene's
-    pose and ``max_depth_mm`` is out of its range (:func:`fem.models.linear_out_of_range`,
-    one linear solve).
+    (:func:`fem.plan.linear_only` of kind ``path``): no; ``auto``: when the linear solution
+    at the scene's pose and ``max_depth_mm`` is out of its range
+    (:func:`fem.models.linear_out_of_range`, one linear solve).
     """
     from mpi4py import MPI
 
     from fem import models
     from fem.linear.build import build
+    from fem.plan import linear_only, requested_model
 
-    name = models.resolve_model(scene)
-    if name == "linear" or models.linear_only(scene, name) or max_depth_mm <= 0:
+    name = requested_model(scene)
+    if name == "linear" or linear_only(scene, kind="path") or max_depth_mm <= 0:
         return False
     if name == "neo-hookean":
         return True
@@ -208,8 +209,9 @@ def path_model(scene: Scene, depth_mm: float, comm=None) -> tuple[bool, str | No
 
     The full frame's ``FEM.Model`` rule (:func:`wants_nonlinear`): ``neo-hookean``: yes;
     ``linear``: no; ``auto``: no where the neo-Hookean model cannot press the pose
-    (:func:`fem.models.linear_only`), else yes when the linear solution at the scene's
-    position and ``depth_mm`` is out of its range (one linear solve, on rank 0 of ``comm``).
+    (:func:`fem.plan.linear_only` of kind ``path``), else yes when the linear solution at
+    the scene's position and ``depth_mm`` is out of its range (one linear solve, on rank 0
+    of ``comm``).
 
     Returns
     -------
@@ -218,15 +220,16 @@ def path_model(scene: Scene, depth_mm: float, comm=None) -> tuple[bool, str | No
         The one line that says which response and why (None for ``linear`` or depth 0).
     """
     from fem import models
+    from fem.plan import linear_only, requested_model
 
-    name = models.resolve_model(scene)
+    name = requested_model(scene)
     if depth_mm <= 0 or name == "linear":
         return False, None
     reduced_line = ("--path uses the precomputed neo-Hookean response (fem.reduced: trained "
                     "once, cached)")
     if name == "neo-hookean":
         return True, f"FEM.Model neo-hookean: {reduced_line}"
-    reason = models.linear_only(scene, name)
+    reason = linear_only(scene, kind="path")
     if reason:
         return False, f"FEM.Model auto: --path keeps the linear probe response: {reason}"
     rank = 0 if comm is None else comm.rank

@@ -130,9 +130,9 @@ def training_grid(slides_mm, max_depth_mm: float, depth_step_mm: float):
 
 def _check_scene(scene: Scene, max_depth_mm: float) -> None:
     from fem.mesh.probe_face import edge_radius_mm
-    from fem.models import linear_only
+    from fem.plan import linear_only
 
-    reason = linear_only(scene)
+    reason = linear_only(scene, kind="path")
     if reason:
         raise SceneError(f"the reduced neo-Hookean response needs a pose the neo-Hookean model "
                          f"can press: {reason}", "AcquisitionZone.Rotation")
@@ -247,9 +247,10 @@ def model_bytes(scene: Scene, offsets, max_depth_mm: float, *, linear=True,
 def _switch_depth(scene: Scene, unit, max_depth_mm: float) -> float:
     """Depth (mm) from which ``FEM.Model`` makes the full frame neo-Hookean at this pose."""
     from fem.evaluation.lattice import min_jacobian
-    from fem.models import AUTO_MAX_COMPRESSION, resolve_model
+    from fem.plan import requested_model
+    from phantoms.scene import AUTO_MAX_COMPRESSION
 
-    name = resolve_model(scene)
+    name = requested_model(scene)
     if name == "neo-hookean":
         return 0.0
     if name == "linear":
