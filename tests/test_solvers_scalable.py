@@ -191,3 +191,41 @@ def test_auto_takes_boomeramg_for_nearly_incompressible_p2(monkeypatch):
     monkeypatch.setattr(memory, "available_bytes", lambda: available)
     assert fem_plan.make_plan(stiff).solver.value == "cg-hypre"
     assert fem_plan.make_plan(scene()).solver.value == memory.ITERATIVE[0] == "cg-hypre"
+
+
+MPIRUN_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+              "OMPI_MCA_rmaps_base_oversubscribe": "1", "OMPI_MCA_btl_tcp_if_include": "lo"}
+
+
+def _organ_frame(tmp_path, name, ranks, solver):
+    """examples/organ_scale.json at FEM.Resolution 128 (39,123 dofs), linear, 5 mm: frame.h5."""
+    import os
+
+    data = json.loads((ROOT / "examples" / "organ_scale.json").read_text())
+    data["FEM"].update({"Resolution": 128, "Solver": solver})
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(data))
+    out = tmp_path / name
+    cmd = [sys.executable, "-m", "sonofem", "run", str(path), "--model", "linear", "-o",
+           str(out), "--quiet"]
+    if ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks), *cmd]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600,
+                         env={**os.environ, **MPIRUN_ENV})
+    assert res.returncode == 0, res.stderr[-2000:]
+    with h5py.File(out / "frame.h5") as f:
+        return dict(f.attrs)
+
+
+def test_boomeramg_converges_on_four_ranks(tmp_path):
+    # With hypre's default smoother (hybrid symmetric Gauss-Seidel) and strong threshold 0.7,
+    # CG broke down on this mesh under mpirun -n 4 after 3 iterations (relative residual
+    # 0.255; 114k dofs: 9-12 iterations, also on 8 ranks); the l1-scaled SOR/Jacobi smoother
+    # of fem.solvers.iterative.AMG converges on any rank count (docs/organ-scale.md, "More
+    # than two ranks"). Expected: the direct solve of the same mesh, to CG's 1e-10 residual
+    # (measured 1e-9 relative in force on these meshes: asserted 1e-7).
+    direct = _organ_frame(tmp_path, "mumps", 1, "mumps")
+    four = _organ_frame(tmp_path, "hypre4", 4, "cg-hypre")
+    assert four["fem_solver"] == "cg-hypre"
+    assert 0 < four["krylov_iterations"] <= 150  # 79-101 on the organ ladder
+    assert four["force_N"] == pytest.approx(direct["force_N"], rel=1e-7)

@@ -32,6 +32,11 @@ AMG = {
         # a graded tensor mesh) at 225k dofs: 0.5 195 CG iterations and 48 s CPU per rank,
         # 0.7 85 and 22 s, 0.8 100, 0.9 107 (docs/organ-scale.md, "Tuning the multigrid")
         "pc_hypre_boomeramg_strong_threshold": 0.7,
+        # a convergent smoother on any rank count: with hypre's hybrid symmetric
+        # Gauss-Seidel (PETSc's default) CG broke down on 4 and 8 ranks after 9-12
+        # iterations (organ scene, 114k dofs); l1-scaled SOR/Jacobi took 76 / 79 / 83 / 87
+        # iterations on 1 / 2 / 4 / 8 ranks (docs/organ-scale.md, "More than two ranks")
+        "pc_hypre_boomeramg_relax_type_all": "l1scaled-SOR/Jacobi",
         "pc_hypre_boomeramg_coarsen_type": "HMIS",
         "pc_hypre_boomeramg_interp_type": "ext+i",
         "pc_hypre_boomeramg_P_max": 4,
