@@ -47,8 +47,9 @@ MAX_NU = 0.499
 NEAR_INCOMPRESSIBLE_SOLVER = "cg-hypre"
 """``auto``'s iterative solver for P2 when some ``nu >= MAX_NU``: measured on the thesis
 scene's 27,531 dofs (docs/bench-fem.md), nu = 0.4999: BoomerAMG 906 CG iterations, GAMG
-not converged in 1,000 (1e-7 reached); at nu = 0.499 319 against 649 (the same time);
-below, GAMG is faster (``fem.solvers.memory.ITERATIVE``)."""
+not converged in 1,000 (1e-7 reached); at nu = 0.499 319 against 649 (the same time).
+BoomerAMG is now ``auto``'s iterative solver at every ``nu`` (``fem.solvers.memory.ITERATIVE``:
+fewer iterations, less memory); this keeps it for these scenes if that order changes."""
 
 
 @dataclass(frozen=True)
