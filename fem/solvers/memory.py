@@ -50,7 +50,8 @@ after the imports) / dofs, the largest measured, rounded up 5-10 %. GAMG: 2.2-2.
 thesis scene (27k-431k dofs, one rank, benchmarks/bench_solvers.py, docs/bench-fem.md) but
 5.0-5.5 kB on the organ scene (examples/organ_scale.json under mpirun -n 2: 5.1 / 5.3 /
 5.6 / 5.5 kB at 225k / 364k / 915k / 3.5M dofs; 19.5 GB at 3.5M, docs/organ-scale.md);
-BoomerAMG 3.0-3.2 kB (thesis) and 3.3 kB (organ, 364k)."""
+BoomerAMG 3.0-3.2 kB (thesis) and 3.3-3.5 kB (organ: 114k-915k dofs, strong threshold 0.7;
+the 3.5M-dof frame 5.54 + 5.5 GiB over its two ranks, 3.3 kB)."""
 RANK_BYTES = 150e6
 """Per MPI rank: Python, dolfinx, PETSc, the scene and the compiled forms (92 MB measured
 before the mesh, benchmarks/bench_solvers.py; 150 MB of imports in sonofem bench's fit)."""
