@@ -208,8 +208,8 @@ def _organ_frame(tmp_path, name, ranks, solver):
     out = tmp_path / name
     cmd = [sys.executable, "-m", "sonofem", "run", str(path), "--model", "linear", "-o",
            str(out), "--quiet"]
-    if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks), *cmd]
+    if ranks > 1:  # more ranks than cores: OpenMPI 5 needs the flag (4 honours the variable too)
+        cmd = ["mpirun", "--oversubscribe", "-n", str(ranks), *cmd]
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600,
                          env={**os.environ, **MPIRUN_ENV})
     assert res.returncode == 0, res.stderr[-2000:]
