@@ -10,7 +10,7 @@ from fem import FEM, MeshSizes, Volume
 from fem.evaluation.deformation import ContactDeformation, Deformation, DeformationResult
 from fem.evaluation.gradient import central_gradient
 from fem.evaluation.lattice import sample_centroids_mm
-from fem.hyperelastic.model import NonlinearDeformation
+from fem.evaluation.nonlinear import NonlinearDeformation
 from fem.realtime.response import PatchDeformation
 from fem.reduced.response import ReducedDeformation
 from tests.test_fem import block

@@ -144,7 +144,7 @@ class Deformation(GradientFromDisplacement):
     min_jacobian : float
         ``J_min``: min ``det(I + grad u)`` outside the rim layer.
     fem_model : str
-        ``"linear"`` (``"neo-hookean"`` for :class:`fem.hyperelastic.model.NonlinearDeformation`).
+        ``"linear"`` (``"neo-hookean"`` for :class:`fem.evaluation.nonlinear.NonlinearDeformation`).
     """
 
     unit: UnitSolution = field(repr=False)
@@ -298,7 +298,7 @@ class DeformationResult(Protocol):
     """What every result of :func:`fem.solve` offers, whichever model solved it.
 
     Implemented by :class:`Deformation` (linear), :class:`ContactDeformation`,
-    :class:`fem.hyperelastic.model.NonlinearDeformation`, and the real-time results
+    :class:`fem.evaluation.nonlinear.NonlinearDeformation`, and the real-time results
     :class:`fem.realtime.patch.PatchDeformation` (condensed linear response) and
     :class:`fem.reduced.response.ReducedDeformation` (reduced neo-Hookean response; their
     ``min_jacobian`` is NaN, not computed); the frame writers (:mod:`sonofem.io.frame`) read

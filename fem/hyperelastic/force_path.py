@@ -47,7 +47,7 @@ def walk_forces(model, forces_n, *, progress=None, rtol=1e-6, first_step_mm=0.5,
 
     Returns
     -------
-    list of fem.hyperelastic.model.NonlinearDeformation
+    list of fem.evaluation.nonlinear.NonlinearDeformation
         In the order of ``forces_n``; ``reaction_force_n`` equals the force to ``rtol``.
 
     Raises

@@ -20,7 +20,6 @@ lattice (``point_map``), as the linear model's.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import dolfinx.fem
 import numpy as np
@@ -28,8 +27,9 @@ import ufl
 from mpi4py import MPI
 
 from fem import compat
-from fem.evaluation.deformation import RIM_LAYER_MM, Deformation, FemSolverError, UnitSolution
-from fem.evaluation.lattice import min_jacobian, sample_centroids_mm
+from fem.evaluation.deformation import RIM_LAYER_MM, FemSolverError, UnitSolution
+from fem.evaluation.lattice import sample_centroids_mm
+from fem.evaluation.nonlinear import NonlinearDeformation
 from fem.linear.model import FEM, check_depth, lame_parameters
 from fem.mesh.probe_face import face_gap_mm, footprint_distance_mm, prescribed_depth_mm
 from fem.mesh.volume import Volume
@@ -52,10 +52,6 @@ iterate the set to its fixed point, so the answer does not depend on it. Thesis 
 one 4.5 mm frame: 37 Newton iterations and 14 factorisations with 0, 45 and 17 with 1, 51
 and 21 iterating every step to the fixed point; the same force to 1e-7
 (docs/bench-hyperelastic.md)."""
-"""With a rounded face an intermediate load step of :meth:`HyperelasticFEM.solve_path`
-(not a requested depth) updates its contact set once and converges with it; the requested
-depths iterate the set to its fixed point (thesis scene, one 4.5 mm frame: 45 Newton
-iterations and 17 factorisations against 51 and 21, the same force to 1e-7)."""
 MAX_CONTACT_ROUNDS = 30
 """Active-set rounds per load step (each adds the points that penetrate the face and
 releases those the face pulls)."""
@@ -89,44 +85,6 @@ def neo_hookean_energy(u, youngs_modulus, poisson_ratio):
     J = ufl.det(F)
     I1 = ufl.tr(F.T * F)
     return mu / 2 * (I1 - 3) - mu * ufl.ln(J) + lmbda / 2 * ufl.ln(J) ** 2
-
-
-@dataclass(frozen=True, eq=False)
-class NonlinearDeformation(Deformation):
-    """A :class:`fem.Deformation` of the neo-Hookean model at one converged depth.
-
-    ``displacement_at``, ``reaction_force_n`` and ``max_abs_displacement_mm`` are
-    those of the nonlinear solution (the unit field holds ``u / depth``);
-    ``min_jacobian`` is ``min det F`` outside the rim layer. It does not scale.
-
-    Attributes
-    ----------
-    fem_model : str
-        ``"neo-hookean"``.
-    newton_iterations : int
-        Newton iterations of the load path up to this depth.
-    load_steps : int
-        Accepted load steps up to this depth.
-    edge_radius_mm : float
-        Edge radius of the probe face, mm.
-    """
-
-    fem_model: str = "neo-hookean"
-    newton_iterations: int = 0
-    load_steps: int = 0
-    edge_radius_mm: float = 0.0
-
-    def __post_init__(self):
-        jac = min_jacobian(self.unit.jacobian_coefficients(), self.depth_mm)
-        object.__setattr__(self, "min_jacobian", jac)
-
-    def scaled(self, factor: float) -> Deformation:
-        """Only ``factor == 1``: a nonlinear solution does not scale with depth."""
-        if float(factor) == 1.0:
-            return self
-        raise ValueError("a neo-Hookean deformation does not scale with the depth: solve the "
-                         "load path at every depth "
-                         "(fem.hyperelastic.model.HyperelasticFEM.solve_path)")
 
 
 class HyperelasticFEM(FEM):
