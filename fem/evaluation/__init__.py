@@ -3,4 +3,5 @@
 - ``deformation``: Deformation: the displacement field, queried without dolfinx; FemSolverError,
   LinearRangeWarning
 - ``lattice``: P1/P2 fields on the Kuhn-split tensor lattice (pure NumPy)
+- ``nonlinear``: NonlinearDeformation, the neo-Hookean model's result at one depth
 """
