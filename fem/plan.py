@@ -252,12 +252,16 @@ def mpi_ranks() -> int:
 
 
 def linear_dofs(scene: Scene, resolved=None) -> int:
-    """Unknowns of the scene's linear mesh, counted from its node axes (no mesh)."""
+    """Unknowns of the scene's linear mesh, counted from its node axes (no mesh).
+
+    The axes are the aligned reference probe's, as :class:`fem.mesh.volume.Volume` builds
+    them (a turned probe's mesh is the aligned one twisted, :mod:`fem.mesh.turn`).
+    """
     r = resolved or presets.resolve(scene.fem)
     probe = Probe.from_zone(scene.zone, scene.grid, r.footprint_mm)
     symmetry = detect_symmetry(scene, probe) if r.symmetry else (False, False)
-    return tensor_mesh_dofs(build_axes(scene.grid, scene.phantom, probe, r.sizes, symmetry),
-                            r.element)
+    axes = build_axes(scene.grid, scene.phantom, probe.reference(), r.sizes, symmetry)
+    return tensor_mesh_dofs(axes, r.element)
 
 
 def linear_solver(scene: Scene, resolved=None, ranks: int | None = None) -> memory.Decision:

@@ -191,3 +191,17 @@ def test_every_model_returns_the_one_result_protocol():
         assert d.max_abs_displacement_mm.shape == (3,)
         [same] = fem.solve(scene, depths=[0.3], comm=COMM)  # a sequence gives a list
         assert same.reaction_force_n == pytest.approx(d.reaction_force_n, rel=1e-9), route
+
+
+def test_linear_dofs_count_the_turned_probes_mesh():
+    # fem.plan.linear_dofs (the memory decision, before any mesh) against the mesh the
+    # linear model builds for a probe turned 30 degrees: the aligned mesh twisted
+    # (fem.mesh.volume.Volume, reference probe); expected: equal, no tolerance
+    from mpi4py import MPI
+
+    import fem
+    from fem import plan as fem_plan
+
+    scene = ph.parse_scene(small(0.1, TURN_30, Model="linear", Symmetry=False))
+    solved = fem.solve(scene, comm=MPI.COMM_SELF)
+    assert fem_plan.linear_dofs(scene) == solved.dofs
