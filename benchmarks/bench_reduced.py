@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 import phantoms  # noqa: E402
 from fem.reduced.cache import reduced_response  # noqa: E402
-from fem.reduced.train import scene_at  # noqa: E402
+from fem.reduced.train import _code_sha256, scene_at  # noqa: E402
 from sonofem import pipeline, realtime_reduced  # noqa: E402
 
 
@@ -166,6 +166,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=26)
     ap.add_argument("--budget-s", type=float, default=3600.0,
                     help="training time budget, s (the module's default is 600 s)")
+    ap.add_argument("--budget-gb", type=float, default=None,
+                    help="training memory/disk budget, GB (default: the module's 1 GiB); "
+                         "above it training is refused")
     ap.add_argument("--cache-dir", default=None,
                     help="keep the trained response in this folder (default: a temporary one; "
                          "a second run with the same settings and code reads it)")
@@ -180,23 +183,31 @@ def main(argv=None):
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = args.cache_dir or tmp
+        budget = {"seconds": args.budget_s,
+                  **({"bytes": args.budget_gb * 1e9} if args.budget_gb else {})}
+        code = _code_sha256()
         start, cpu = time.perf_counter(), time.process_time()
         response = reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
                                     spacing_mm=args.spacing, order=tuple(args.order.split(",")),
                                     validate=args.validate, cache_dir=tmp,
-                                    budget={"seconds": args.budget_s})
+                                    budget=budget)
         train_s, train_cpu = time.perf_counter() - start, time.process_time() - cpu
         disk = response.timings.get("cache_bytes", 0)
-        start = time.perf_counter()
-        reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
-                         spacing_mm=args.spacing, order=tuple(args.order.split(",")),
-                         validate=args.validate, cache_dir=tmp)
-        warm_s = time.perf_counter() - start
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # the precompute's
+        warm_s, hit = float("nan"), code == _code_sha256()
+        if hit:  # else fem/ or phantoms/ changed meanwhile (the cache key): no second training
+            start = time.perf_counter()
+            warm = reduced_response(scene, slides, args.max_depth, depth_step_mm=args.depth_step,
+                                    spacing_mm=args.spacing, order=tuple(args.order.split(",")),
+                                    validate=args.validate, cache_dir=tmp, budget=budget)
+            warm_s = time.perf_counter() - start
+            hit = "cache_read_s" in warm.timings
     print(f"precompute: {train_s:.1f} s wall, {train_cpu:.1f} s CPU "
           f"(validation {response.timings.get('validate_s', 0):.1f} s wall), "
-          f"peak memory {peak / 1e6:.0f} MB (process max RSS), cache file {disk / 1e6:.0f} MB, "
-          f"warm read {warm_s:.2f} s; validated bound {1e3 * response.error_bound_mm:.1f} um / "
+          f"peak memory {peak / 1e6:.0f} MB (process max RSS), cache file {disk / 1e6:.0f} MB, " +
+          (f"warm read {warm_s:.2f} s; " if hit else
+           "no warm read (fem/ or phantoms/ changed during the training: another key); ") +
+          f"validated bound {1e3 * response.error_bound_mm:.1f} um / "
           f"{100 * response.force_error_rel:.2f} %")
     pod = PodRoute(response, args.pod_tol)
     print(f"route 1: {pod.k} POD modes of {response.nonlinear.shape[3]} snapshots "

@@ -105,6 +105,55 @@ def test_off_grid_frames_match_the_full_default_frame(response, seed):
     assert 0 < response.force_error_rel <= GOAL_FORCE
 
 
+def small_inclusion_scene():
+    """The small scene with a 10x stiffer 2 mm cube 1.5 mm under the face (as the thesis
+    inclusion scene's 500 against 50 kPa, examples/thesis_inclusion.json)."""
+    data = small(1.0)
+    data["Grid"]["WeightingObject"]["GeomObj"] = [
+        {"Type": "Cube", "Name": "inclusion", "Position": {"x": 5, "y": 3.5, "z": 5},
+         "Size": 2, "Value": 10, "E": 500, "nu": 0.45}]
+    return ph.parse_scene(data)
+
+
+@pytest.mark.filterwarnings("ignore:inclusion .* is not resolved by the mesh")
+def test_off_grid_frames_match_the_full_default_frame_with_a_stiff_inclusion():
+    # issue 26's verification on an inclusion scene, small: the stiff cube's edges move
+    # through the probe-frame lattice as the probe slides, so the slide step sets the error.
+    # Measured 2026-12-22 on these 6 poses (throw-away script, the module's training and
+    # pipeline.simulate as here): slides every 1 mm (the homogeneous test's grid) miss the
+    # goal, 12-66 um, <= 0.21 % force, <= 1.48 % of the scatterers differing, validated bound
+    # 74.5 um / 1.23 % (the bound flags it); every 0.5 mm (this test): 12.8-22.7 um,
+    # <= 0.22 % force, <= 0.84 % differing, bound 49.7 um / 1.12 %. Asserted: the goal
+    # (50 um, 1 % force: 2.2x and 4.5x the measured margin); differing <= 2 % (about 470
+    # scatterers in this zone, so one scatterer is 0.2 %: 0.84 % is 4 of them); the
+    # recorded bound holds at every pose. benchmarks/bench_reduced.py --scene
+    # examples/thesis_inclusion.json: docs/bench-realtime.md "Inclusion and breast scenes".
+    scene = small_inclusion_scene()
+    slides = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    response = train(scene, slides, MAX_DEPTH_MM, depth_step_mm=0.25, spacing_mm=0.25,
+                     validate=True, progress=lambda text: None)
+    assert 0 < response.error_bound_mm <= 0.06 and 0 < response.force_error_rel <= 0.015
+    rng = np.random.default_rng(0)
+    poses = [(float(rng.uniform(-1, 1)), float(rng.uniform(0.45, MAX_DEPTH_MM)))
+             for _ in range(5)] + [(0.3, 0.2)]
+    worst = 0.0
+    for s, d in poses:
+        assert not np.isclose(np.asarray(slides), s).any()
+        centre = response.centre_of(s)
+        frame = realtime.frame_at(scene, response, centre, d)
+        full = full_default_frame(scene, centre, d)
+        assert frame.deformation.fem_model == getattr(full.deformation, "fem_model", "linear")
+        r = realtime_reduced.compare_frames(frame, full)
+        assert r["max_position_mm"] <= GOAL_MM, (s, d, r)
+        assert r["force_rel"] <= GOAL_FORCE, (s, d, r)
+        assert r["differing_fraction"] <= 0.02, (s, d, r)
+        assert r["common"] > 400
+        assert r["max_position_mm"] <= response.error_bound_mm, (s, d, r)
+        assert r["force_rel"] <= max(response.force_error_rel, 1e-3), (s, d, r)
+        worst = max(worst, r["max_position_mm"])
+    assert worst > 0.005  # the inclusion is felt: not a homogeneous scene's few um
+
+
 def test_frames_at_training_poses_are_the_training_solves(response):
     # at a training node the interpolation is that snapshot alone: the full frame to the
     # lattice's trilinear interpolation (0.25 mm spacing; measured 2-5 um on this scene)
