@@ -477,7 +477,7 @@ def test_accurate_neo_hookean_under_auto_goes_newton_krylov(tmp_path, capsys, mo
                   "--preset", "accurate", "--model", "neo-hookean", "--quiet"])
     said = [line for line in capsys.readouterr().err.splitlines() if "FEM.Solver" in line]
     assert len(said) == 1 and "1,940,715 P2 dofs, too large for a direct factorisation" in \
-        said[0] and "Newton-Krylov (gmres-gamg)" in said[0], said
+        said[0] and "Newton-Krylov (gmres-hypre)" in said[0], said
 
 
 # -- smaller items (finding 8) ---------------------------------------------------------------
