@@ -31,11 +31,15 @@ def machine(monkeypatch, tmp_path):
     import dolfinx.mesh
 
     from fem.realtime import memory
+    from fem.solvers import memory as solver_memory
 
     def trap(*args, **kwargs):
         raise MeshBuilt
 
+    # both readers of the free memory (the realtime precompute's and the solvers'): the
+    # machine's own, read while other jobs run, made FEM.Solver "auto" refuse at times
     monkeypatch.setattr(memory, "available_bytes", lambda: AVAILABLE)
+    monkeypatch.setattr(solver_memory, "available_bytes", lambda: AVAILABLE)
     monkeypatch.setattr(dolfinx.mesh, "create_mesh", trap)
     monkeypatch.setenv("SONOFEM_CACHE_DIR", str(tmp_path / "cache"))
     return tmp_path

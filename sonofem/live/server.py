@@ -475,11 +475,13 @@ async def _in_thread(loop, fn, name: str):
 
     def run():
         try:
-            result = fn()
-        except BaseException as exc:  # noqa: BLE001 - handed to the event loop
-            loop.call_soon_threadsafe(_settle, future, None, exc)
-        else:
-            loop.call_soon_threadsafe(_settle, future, result, None)
+            result, exc = fn(), None
+        except BaseException as error:  # noqa: BLE001 - handed to the event loop
+            result, exc = None, error
+        try:
+            loop.call_soon_threadsafe(_settle, future, result, exc)
+        except RuntimeError:  # the loop is closed (Ctrl-C stopped the server): nobody waits;
+            pass  # raising here printed "Exception in thread" into the command's last line
 
     threading.Thread(target=run, daemon=True, name=name).start()
     return future
